@@ -1,0 +1,54 @@
+# Entry points of the toolkit.  `make setup` is idempotent and every other
+# target depends on it; `make demo` and `make test` are the two commands a new
+# user runs (see README.md).
+
+PY      := .venv/bin/python
+PIP     := .venv/bin/pip
+STAMP   := .venv/.setup-stamp
+
+# make dataset defaults (override: make dataset SCENES=400 VIEWS=10 ...)
+DATA    ?= data/clamps
+SCENES  ?= 120
+VIEWS   ?= 10
+SEED    ?= 0
+WORKERS ?= 2
+
+.PHONY: setup test lint typecheck unit dataset train-detector demo bench clean-venv
+
+setup: $(STAMP)
+
+$(STAMP): requirements.txt scripts/setup_system.sh scripts/check_render.py
+	bash scripts/setup_system.sh
+	test -x $(PY) || python3 -m venv .venv
+	$(PIP) install -q --upgrade pip
+	$(PIP) install -q -r requirements.txt
+	# sapien depends on opencv-python (GUI build); both ship the cv2 package.
+	# Keep only the headless build so `import cv2` never needs an X server.
+	$(PIP) uninstall -y -q opencv-python 2>/dev/null || true
+	$(PIP) install -q --no-deps --force-reinstall opencv-python-headless==$$(grep -E '^opencv-python-headless==' requirements.txt | cut -d= -f3)
+	$(PY) scripts/check_render.py
+	touch $(STAMP)
+
+lint: setup
+	.venv/bin/ruff check .
+	.venv/bin/ruff format --check .
+
+typecheck: setup
+	.venv/bin/mypy geometry datagen detector calibration pose learning demo
+
+unit: setup
+	$(PY) -m pytest -q
+
+test: lint typecheck unit
+
+dataset: setup
+	$(PY) -m datagen --out $(DATA) --scenes $(SCENES) --views $(VIEWS) --seed $(SEED) --workers $(WORKERS)
+
+train-detector: setup
+	$(PY) -m detector train --data $(DATA) --out runs/detector
+
+demo: setup
+	$(PY) -m demo
+
+bench: setup
+	for b in bench/*.py; do $(PY) $$b || exit 1; done
