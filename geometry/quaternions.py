@@ -231,3 +231,59 @@ def rotate(q: ArrayLike, v: ArrayLike) -> FloatArray:
     """Rotate vectors by quaternions: ``q * (0, v) * conj(q)``; (..., 4), (..., 3) -> (..., 3)."""
     vq = np.concatenate([np.zeros(np.shape(v)[:-1] + (1,)), np.asarray(v, dtype=np.float64)], axis=-1)
     return multiply(multiply(q, vq), conjugate(q))[..., 1:]
+
+
+def pairwise_angle(q1: ArrayLike, q2: ArrayLike, out: FloatArray | None = None) -> FloatArray:
+    """Geodesic angles between every pair of two sets of rotations; sign-invariant.
+
+    ``d[i, j] = 2 * arccos(|<q1[i], q2[j]>|)``, radians in [0, pi], from one matrix
+    product; for large sets this is much faster than broadcasting :func:`angle_between`.
+    Near 0 the arccos form resolves angles to about 3e-8 rad only; use
+    :func:`angle_between` where small angles must be exact.
+
+    Parameters
+    ----------
+    q1 : array-like, shape (n, 4)
+        Unit quaternions.
+    q2 : array-like, shape (m, 4)
+        Unit quaternions.
+    out : ndarray, shape (n, m), float64, optional
+        Buffer to write the result into.
+
+    Returns
+    -------
+    d : ndarray, shape (n, m)
+        Angles in radians.
+    """
+    a = np.asarray(q1, dtype=np.float64)
+    b = np.asarray(q2, dtype=np.float64)
+    if a.ndim != 2 or a.shape[1] != 4 or b.ndim != 2 or b.shape[1] != 4:
+        raise ValueError(f"pairwise_angle: expected shapes (n, 4) and (m, 4), got {a.shape} and {b.shape}")
+    d = np.matmul(a, b.T, out=out)
+    np.abs(d, out=d)
+    np.minimum(d, 1.0, out=d)
+    np.arccos(d, out=d)
+    d *= 2.0
+    return d
+
+
+def slerp(q0: ArrayLike, q1: ArrayLike, s: ArrayLike) -> FloatArray:
+    """Spherical linear interpolation along the shorter arc; sign-invariant.
+
+    ``slerp(q0, q1, s) = q0 * exp(s * log(conj(q0) * q1))``: ``s = 0`` gives ``q0``,
+    ``s = 1`` gives ``q1`` or ``-q1`` (the one closer to ``q0``).
+
+    Parameters
+    ----------
+    q0, q1 : array-like, shape (..., 4)
+        Unit quaternions; shapes broadcast.
+    s : array-like, shape (...)
+        Interpolation parameters, usually in [0, 1].
+
+    Returns
+    -------
+    q : ndarray, shape (..., 4)
+        Unit quaternions, on the same hemisphere as ``q0``.
+    """
+    u = log_at(q0, q1)
+    return exp_at(q0, np.asarray(s, dtype=np.float64)[..., None] * u)
