@@ -16,14 +16,18 @@ def _splits(text: str) -> tuple[float, float, float]:
     try:
         vals = tuple(float(p) for p in parts)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected three comma-separated fractions like 0.8,0.1,0.1, got {text!r}") from None
+        raise argparse.ArgumentTypeError(
+            f"expected three comma-separated fractions like 0.8,0.1,0.1, got {text!r}"
+        ) from None
     if len(vals) != 3:
         raise argparse.ArgumentTypeError(f"expected three comma-separated fractions like 0.8,0.1,0.1, got {text!r}")
     return vals  # type: ignore[return-value]
 
 
 def generate_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m datagen", description="Render a labelled synthetic workstation dataset.")
+    p = argparse.ArgumentParser(
+        prog="python -m datagen", description="Render a labelled synthetic workstation dataset."
+    )
     p.add_argument("--out", type=Path, required=True, help="output folder")
     p.add_argument("--scenes", type=int, default=120, help="number of scenes")
     p.add_argument("--views", type=int, default=10, help="camera views per scene (view 0 = workstation camera)")
@@ -39,7 +43,9 @@ def generate_parser() -> argparse.ArgumentParser:
 
 
 def show_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m datagen show", description="Draw a dataset's labels on a contact sheet.")
+    p = argparse.ArgumentParser(
+        prog="python -m datagen show", description="Draw a dataset's labels on a contact sheet."
+    )
     p.add_argument("data", type=Path)
     p.add_argument("--split", default="train")
     p.add_argument("--n", type=int, default=16)

@@ -101,7 +101,7 @@ def mesh_for(shape: str, size: tuple[float, ...]) -> trimesh.Trimesh:
     if shape == "clamp":
         mesh = _union(clamp_parts())
     elif shape == "box":
-        mesh = _box(*size, center=(0, 0, size[2] / 2))
+        mesh = _box(size[0], size[1], size[2], center=(0, 0, size[2] / 2))
     elif shape == "cylinder":
         mesh = _cylinder(size[0], size[1], (0, 0, size[1] / 2))
     elif shape == "cone":
@@ -118,7 +118,9 @@ def mesh_for(shape: str, size: tuple[float, ...]) -> trimesh.Trimesh:
     elif shape == "table":
         mesh = _box(size[0], size[1], size[2], center=(0, 0, -size[2] / 2))
     else:
-        raise ValueError(f"unknown shape {shape!r}; expected clamp, box, cylinder, cone, capsule, sphere, bin, rail, table")
+        raise ValueError(
+            f"unknown shape {shape!r}; expected clamp, box, cylinder, cone, capsule, sphere, bin, rail, table"
+        )
     mesh.fix_normals()
     return mesh
 
@@ -183,7 +185,9 @@ def wood_texture(variant: int, size: int = TEXTURE_SIZE) -> np.ndarray:
     warp = _fractal_noise(rng, size, 4)
     rings = 30 + 20 * rng.random()
     # grain: sin(2 pi (rings * y + 1.2 * warp)): long rings along x, bent by low-frequency noise
-    g = 0.5 + 0.5 * np.sin(2 * np.pi * (rings * (y + 0.02 * np.sin(2 * np.pi * x * rng.uniform(0.5, 1.5))) + 1.2 * warp))
+    g = 0.5 + 0.5 * np.sin(
+        2 * np.pi * (rings * (y + 0.02 * np.sin(2 * np.pi * x * rng.uniform(0.5, 1.5))) + 1.2 * warp)
+    )
     fine = _fractal_noise(rng, size, 6)
     t = 0.55 * g**3 + 0.25 * fine + 0.2 * warp
     light = np.array(rng.uniform([180, 130, 80], [225, 175, 120]), np.float32)
@@ -195,10 +199,10 @@ def wood_texture(variant: int, size: int = TEXTURE_SIZE) -> np.ndarray:
 def brushed_metal_texture(size: int = TEXTURE_SIZE) -> np.ndarray:
     """RGB uint8 (size, size, 3) brushed aluminium: streaks along y (the rail length)."""
     rng = np.random.default_rng(7)
-    streak = rng.random((1, size)).astype(np.float32)
-    streak = cv2.GaussianBlur(np.repeat(streak, size, 0), (0, 0), sigmaX=0.7, sigmaY=40)
+    lines = np.repeat(rng.random((1, size)).astype(np.float32), size, 0)
+    streak = cv2.GaussianBlur(lines, (0, 0), sigmaX=0.7, sigmaY=40)
     t = 0.8 * streak + 0.2 * _fractal_noise(rng, size, 5)
-    img = 150 + 60 * t
+    img: np.ndarray = 150 + 60 * t
     return np.clip(np.repeat(img[..., None], 3, -1), 0, 255).astype(np.uint8)
 
 
@@ -225,6 +229,8 @@ def texture_path(name: str) -> Path:
 def load_texture(name: str) -> np.ndarray:
     """Texture as RGB uint8 (H, W, 3)."""
     img = cv2.imread(str(texture_path(name)), cv2.IMREAD_COLOR)
+    if img is None:
+        raise ValueError(f"cannot read texture {texture_path(name)}")
     return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
 
 

@@ -187,7 +187,9 @@ def check_config(cfg: GenConfig) -> None:
     if cfg.depth_noise not in ("none", "kinect"):
         problems.append(f"--depth-noise must be none or kinect, got {cfg.depth_noise!r}")
     if not (0 < cfg.scene.min_clamps <= cfg.scene.max_clamps):
-        problems.append(f"clamps per scene must satisfy 0 < min <= max, got {cfg.scene.min_clamps}..{cfg.scene.max_clamps}")
+        problems.append(
+            f"clamps per scene must satisfy 0 < min <= max, got {cfg.scene.min_clamps}..{cfg.scene.max_clamps}"
+        )
     if problems:
         raise DatasetError("; ".join(problems))
 
@@ -267,7 +269,7 @@ def merge(cfg: GenConfig, out: Path, results: list[SceneResult], extra: dict[str
     results = sorted(results, key=lambda r: r.scene_id)
     counts: dict[str, Any] = {}
     skipped: dict[str, int] = {}
-    seconds = dict.fromkeys(STAGES, 0.0)
+    seconds: dict[str, float] = dict.fromkeys(STAGES, 0.0)
     for split in SPLIT_NAMES:
         part = [r for r in results if r.split == split]
         images = sorted((im for r in part for im in r.images), key=lambda im: im["id"])
@@ -287,8 +289,8 @@ def merge(cfg: GenConfig, out: Path, results: list[SceneResult], extra: dict[str
     for r in results:
         for k, v in r.skipped.items():
             skipped[k] = skipped.get(k, 0) + v
-        for k, v in r.seconds.items():
-            seconds[k] += v
+        for stage, sec in r.seconds.items():
+            seconds[stage] += sec
     meta = {
         "format_version": FORMAT_VERSION,
         "status": "complete",
@@ -327,7 +329,12 @@ def generate(
         return json.loads((out / "dataset.json").read_text())
     write_json_atomic(
         out / "dataset.json",
-        {"format_version": FORMAT_VERSION, "status": "in_progress", "config": cfg.to_dict(), "config_digest": config_digest(cfg)},
+        {
+            "format_version": FORMAT_VERSION,
+            "status": "in_progress",
+            "config": cfg.to_dict(),
+            "config_digest": config_digest(cfg),
+        },
         indent=2,
     )
     splits = split_of_scenes(cfg)

@@ -19,20 +19,22 @@ def draw_annotations(rgb: np.ndarray, anns: list[dict], names: dict[int, str]) -
     """A copy of ``rgb`` (H, W, 3) with each annotation's mask tinted, box drawn and class written."""
     out = rgb.astype(np.float32)
     for a in anns:
-        color = np.array(COLORS.get(a["category_id"], (255, 255, 255)), np.float32)
+        tint = np.array(COLORS.get(a["category_id"], (255, 255, 255)), np.float32)
         m = mask_utils.decode({"size": a["segmentation"]["size"], "counts": a["segmentation"]["counts"].encode()})
-        out[m.astype(bool)] = 0.5 * out[m.astype(bool)] + 0.5 * color
+        out[m.astype(bool)] = 0.5 * out[m.astype(bool)] + 0.5 * tint
     img = np.clip(out, 0, 255).astype(np.uint8)
     for a in anns:
         x, y, w, h = (int(round(v)) for v in a["bbox"])
-        color = tuple(int(c) for c in COLORS.get(a["category_id"], (255, 255, 255)))
-        cv2.rectangle(img, (x, y), (x + w - 1, y + h - 1), color, 1)
+        rgb_color = [float(c) for c in COLORS.get(a["category_id"], (255, 255, 255))]
+        cv2.rectangle(img, (x, y), (x + w - 1, y + h - 1), rgb_color, 1)
         label = names.get(a["category_id"], str(a["category_id"])).replace("clamp_", "")
-        cv2.putText(img, label, (x, max(8, y - 3)), cv2.FONT_HERSHEY_SIMPLEX, 0.35, color, 1, cv2.LINE_AA)
+        cv2.putText(img, label, (x, max(8, y - 3)), cv2.FONT_HERSHEY_SIMPLEX, 0.35, rgb_color, 1, cv2.LINE_AA)
     return img
 
 
-def contact_sheet(data_dir: Path, split: str = "train", n: int = 16, columns: int = 4, scale: float = 0.5) -> np.ndarray:
+def contact_sheet(
+    data_dir: Path, split: str = "train", n: int = 16, columns: int = 4, scale: float = 0.5
+) -> np.ndarray:
     """RGB uint8 sheet of the first ``n`` images of ``split`` with their labels drawn."""
     ann_path = data_dir / "annotations" / f"{split}.json"
     if not ann_path.exists():
@@ -46,7 +48,9 @@ def contact_sheet(data_dir: Path, split: str = "train", n: int = 16, columns: in
     for im in coco["images"][:n]:
         tile = draw_annotations(read_rgb(data_dir / im["file_name"]), by_image.get(im["id"], []), names)
         tile = cv2.resize(tile, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
-        cv2.putText(tile, f"#{im['id']} {im.get('view', '')}", (4, 14), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (255, 255, 255), 1)
+        cv2.putText(
+            tile, f"#{im['id']} {im.get('view', '')}", (4, 14), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (255, 255, 255), 1
+        )
         tiles.append(tile)
     if not tiles:
         raise ValueError(f"split {split!r} of {data_dir} has no images")

@@ -164,7 +164,8 @@ class SapienRenderer:
     def render_view(self, view: View, lut_ids: np.ndarray, lut_idx: np.ndarray) -> Frame:
         if (view.width, view.height) != (self.model.width, self.model.height):
             raise ValueError(
-                f"view size {view.width}x{view.height} differs from the renderer's {self.model.width}x{self.model.height}"
+                f"view size {view.width}x{view.height} differs from the renderer's "
+                f"{self.model.width}x{self.model.height}"
             )
         set_camera_view(self.camera, view.K, view.T_world_camera, self.model.near, self.model.far)
         self.scene.update_render()

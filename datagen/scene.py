@@ -14,13 +14,14 @@ from dataclasses import dataclass, field
 import numpy as np
 import shapely.geometry as sg
 
-from datagen import robot, workcell as wc
+from datagen import robot
+from datagen import workcell as wc
 from datagen.assets import TEXTURE_VARIANTS
 from datagen.config import SceneConfig, ViewConfig
 from datagen.physics import settle
 from geometry.camera import look_at
-from geometry.transforms import rotation_about_axis, rotation_about_z, transform_from
 from geometry.quaternions import matrix_from_quaternion
+from geometry.transforms import rotation_about_axis, rotation_about_z, transform_from
 
 CATEGORIES = ({"id": 1, "name": "clamp_on_rail"}, {"id": 2, "name": "clamp_off_rail"})
 """COCO categories of the dataset (ids are part of the output contract)."""
@@ -130,7 +131,9 @@ def workcell_objects(rng: np.random.Generator) -> list[ObjectSpec]:
 def rail_strips(margin: float) -> list[sg.Polygon]:
     """Footprints of the rails on the table, grown by ``margin`` (m)."""
     return [
-        sg.box(x - wc.RAIL_WIDTH / 2 - margin, wc.RAIL_Y[0] - margin, x + wc.RAIL_WIDTH / 2 + margin, wc.RAIL_Y[1] + margin)
+        sg.box(
+            x - wc.RAIL_WIDTH / 2 - margin, wc.RAIL_Y[0] - margin, x + wc.RAIL_WIDTH / 2 + margin, wc.RAIL_Y[1] + margin
+        )
         for x in wc.RAIL_X
     ]
 
@@ -257,7 +260,7 @@ def sample_lighting(rng: np.random.Generator) -> Lighting:
     el = np.radians(rng.uniform(35, 85))
     az = rng.uniform(-np.pi, np.pi)
     direction = -np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
-    points = ()
+    points: tuple = ()
     if rng.random() < 0.4:
         pos = (float(rng.uniform(0.0, 0.9)), float(rng.uniform(-0.8, 0.8)), float(rng.uniform(0.6, 1.2)))
         points = ((pos, tuple(float(c) for c in color * rng.uniform(0.5, 2.0))),)
@@ -282,17 +285,19 @@ def sample_scene(seed: int, scene_id: int, n_views: int, scene_cfg: SceneConfig,
     if rng.random() < scene_cfg.p_bin:
         bin_xy = rng.uniform([wc.BIN_ZONE_X[0], wc.BIN_ZONE_Y[0]], [wc.BIN_ZONE_X[1], wc.BIN_ZONE_Y[1]])
         T_bin = transform_from(rotation_about_z(rng.normal(0, 0.15)), [bin_xy[0], bin_xy[1], wc.TABLE_TOP_Z])
-        size = (*wc.BIN_SIZE, wc.BIN_WALL)
+        bin_size = (*wc.BIN_SIZE, wc.BIN_WALL)
         objects.append(
-            ObjectSpec("bin", "bin", size, T_bin, Material((*rng.uniform([0.0, 0.15, 0.5], [0.15, 0.4, 0.9]), 1.0), 0.5))
+            ObjectSpec(
+                "bin", "bin", bin_size, T_bin, Material((*rng.uniform([0.0, 0.15, 0.5], [0.15, 0.4, 0.9]), 1.0), 0.5)
+            )
         )
-        taken.append(footprint("bin", size, T_bin).buffer(0.01))
+        taken.append(footprint("bin", bin_size, T_bin).buffer(0.01))
 
     n_clamps = int(rng.integers(scene_cfg.min_clamps, scene_cfg.max_clamps + 1))
     n_on = int(rng.binomial(n_clamps, scene_cfg.p_on_rail))
     rail_taken: list[sg.Polygon] = []
-    for i, T in enumerate(_place_on_rails(rng, n_on, rail_taken)):
-        objects.append(ObjectSpec(f"clamp_rail_{i}", "clamp", (), T, clamp_material(rng), "clamp_on_rail"))
+    for i, T_rail in enumerate(_place_on_rails(rng, n_on, rail_taken)):
+        objects.append(ObjectSpec(f"clamp_rail_{i}", "clamp", (), T_rail, clamp_material(rng), "clamp_on_rail"))
     taken += rail_taken
 
     loose: list[ObjectSpec] = []
@@ -300,17 +305,18 @@ def sample_scene(seed: int, scene_id: int, n_views: int, scene_cfg: SceneConfig,
     n_off = n_clamps - n_on
     n_dis = int(rng.integers(scene_cfg.min_distractors, scene_cfg.max_distractors + 1))
     for i in range(n_off + n_dis):
+        size: tuple[float, ...]
         if i < n_off:
             name, shape, size, mat, cat = f"clamp_loose_{i}", "clamp", (), clamp_material(rng), "clamp_off_rail"
         else:
             shape, size, mat = distractor(rng)
             name, cat = f"distractor_{i - n_off}", None
         # loose clamps stay off the rails (a clamp lying across a rail would look half inserted)
-        T = _spawn_loose(rng, shape, size, taken, rails if cat else [])
-        if T is None:
+        T_spawn = _spawn_loose(rng, shape, size, taken, rails if cat else [])
+        if T_spawn is None:
             dropped["no_free_space"] = dropped.get("no_free_space", 0) + 1
             continue
-        loose.append(ObjectSpec(name, shape, size, T, mat, cat, static=False))
+        loose.append(ObjectSpec(name, shape, size, T_spawn, mat, cat, static=False))
 
     settled = settle(objects, loose, scene_cfg.settle_time)
     for obj, T in zip(loose, settled):

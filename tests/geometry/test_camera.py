@@ -1,0 +1,79 @@
+"""Pinhole projection and back-projection round trips, look-at frames, frame conversion."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from geometry.camera import (
+    T_OPENCV_OPENGL,
+    backproject,
+    check_intrinsics,
+    depth_to_points,
+    intrinsics_from_fov,
+    look_at,
+    opencv_from_opengl,
+    opengl_from_opencv,
+    project,
+)
+from geometry.transforms import check_transform, invert_transform, transform_points
+
+
+def test_intrinsics_from_fov_exact_values() -> None:
+    K = intrinsics_from_fov(640, 480, 90.0)
+    np.testing.assert_allclose(K, [[240.0, 0.0, 319.5], [0.0, 240.0, 239.5], [0.0, 0.0, 1.0]], atol=1e-12)
+
+
+def test_project_then_backproject_is_the_identity() -> None:
+    rng = np.random.default_rng(0)
+    K = np.array([[500.0, 0.7, 320.2], [0.0, 480.0, 241.9], [0.0, 0.0, 1.0]])
+    pts = rng.uniform([-0.5, -0.4, 0.3], [0.5, 0.4, 3.0], (200, 3))
+    uv = project(pts, K)
+    np.testing.assert_allclose(backproject(uv, pts[:, 2], K), pts, atol=1e-12)
+
+
+def test_principal_point_projects_to_cx_cy() -> None:
+    K = intrinsics_from_fov(640, 480, 45.0)
+    np.testing.assert_allclose(project([0.0, 0.0, 2.0], K), [319.5, 239.5])
+
+
+def test_depth_to_points_skips_holes() -> None:
+    K = intrinsics_from_fov(4, 3, 60.0)
+    depth = np.full((3, 4), 2.0)
+    depth[1, 2] = 0.0
+    depth[0, 0] = np.nan
+    pts, pix = depth_to_points(depth, K)
+    assert len(pts) == 10
+    assert not {(1, 2), (0, 0)} & {tuple(p) for p in pix}
+    np.testing.assert_allclose(pts[:, 2], 2.0)
+
+
+def test_look_at_points_the_optical_axis_at_the_target_with_image_down_towards_world_down() -> None:
+    T = look_at([1.0, 2.0, 1.5], [0.2, -0.1, 0.0])
+    check_transform(T)
+    p = transform_points(invert_transform(T), [0.2, -0.1, 0.0])
+    np.testing.assert_allclose(p[:2], 0.0, atol=1e-12)
+    assert p[2] > 0
+    # the camera's y axis (image down) has a negative world z component
+    assert T[2, 1] < 0
+
+
+def test_look_at_parallel_to_up_is_refused() -> None:
+    with pytest.raises(ValueError, match="parallel"):
+        look_at([0, 0, 1], [0, 0, 0])
+
+
+def test_opengl_opencv_round_trip() -> None:
+    T = look_at([1.0, 0.0, 1.0], [0.0, 0.0, 0.0])
+    np.testing.assert_allclose(opencv_from_opengl(opengl_from_opencv(T)), T)
+    # OpenGL looks down its -z axis
+    np.testing.assert_allclose(opengl_from_opencv(T)[:3, 2], -T[:3, 2])
+    np.testing.assert_allclose(T_OPENCV_OPENGL @ T_OPENCV_OPENGL, np.eye(4))
+
+
+@pytest.mark.parametrize(
+    "K", [np.eye(2), np.array([[-1.0, 0, 0], [0, 1, 0], [0, 0, 1]]), np.array([[1.0, 0, 0], [0, 1, 0], [0, 1, 1]])]
+)
+def test_check_intrinsics_rejects_bad_matrices(K: np.ndarray) -> None:
+    with pytest.raises(ValueError, match="K"):
+        check_intrinsics(K)
