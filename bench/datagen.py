@@ -1,0 +1,73 @@
+"""Benchmark of the dataset generator: labelled images per second and where the time goes.
+
+    .venv/bin/python bench/datagen.py [--scenes 8 --views 10 --workers 1,2]
+
+For each worker count it renders a fresh 640x480 dataset into a temporary
+folder and prints the overall rate (with process start and the first-frame
+shader compilation), the steady rate (after every worker's first scene), and
+the share of worker time per stage (scene build, render, labels, writing).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from datagen.config import GenConfig  # noqa: E402
+from datagen.generate import SceneResult, generate, run_local  # noqa: E402
+
+
+def measure(cfg: GenConfig, workers: int) -> dict[str, float]:
+    stamps: list[tuple[float, int]] = []
+
+    def timed(cfg: GenConfig, out: Path, jobs: list, n: int) -> Iterator[SceneResult]:
+        for res in run_local(cfg, out, jobs, n):
+            stamps.append((time.perf_counter(), len(res.images)))
+            yield res
+
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        meta = generate(cfg, Path(tmp) / "ds", workers=workers, executor=timed)
+        wall = time.perf_counter() - t0
+    n = sum(k for _, k in stamps)
+    warm = stamps[workers - 1 :] if len(stamps) > workers else stamps
+    steady = (sum(k for _, k in warm[1:]) / (warm[-1][0] - warm[0][0])) if len(warm) > 1 else float("nan")
+    sec = meta["worker_seconds"]
+    total = sum(sec.values())
+    labels = sum(meta["counts"][s]["annotations"] for s in meta["counts"])
+    return {
+        "images": n,
+        "labels": labels,
+        "wall": wall,
+        "rate": n / wall,
+        "steady": steady,
+        **{f"share_{k}": v / total for k, v in sec.items()},
+    }
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--scenes", type=int, default=8)
+    p.add_argument("--views", type=int, default=10)
+    p.add_argument("--workers", default="1,2")
+    a = p.parse_args()
+    cfg = GenConfig(scenes=a.scenes, views=a.views, seed=123)
+    print(f"datagen benchmark: {a.scenes} scenes x {a.views} views at 640x480, renderer sapien (lavapipe on CPU)")
+    header = f"{'workers':>7} {'images':>6} {'labels':>6} {'wall s':>7} {'img/s':>6} {'steady img/s':>12}  stage shares"
+    print(header)
+    for w in (int(x) for x in a.workers.split(",")):
+        r = measure(cfg, w)
+        shares = "  ".join(f"{k[6:]} {r[k]:.0%}" for k in r if k.startswith("share_"))
+        counts = f"{w:>7} {r['images']:>6} {r['labels']:>6} {r['wall']:>7.1f}"
+        print(f"{counts} {r['rate']:>6.2f} {r['steady']:>12.2f}  {shares}")
+    print("target: >= 10 labelled images per second on 2 cores (steady, 2 workers)")
+
+
+if __name__ == "__main__":
+    main()
