@@ -1,0 +1,278 @@
+"""Kernelized movement primitives (Huang, Rozo, Silverio, Caldwell, IJRR 2019).
+
+Given a reference database ``{t_n, mu_n, Sigma_n}_{n=1..N}`` and the kernel
+``k(t, t') = exp(-(t - t')^2 / (2 l^2))`` (``l`` a length scale, in the units of
+``t``), KMP predicts at ``t*``::
+
+    E[xi(t*)] = k* (K + lambda_mean Sigma)^-1 mu
+    D[xi(t*)] = (N / lambda_cov) (k(t*, t*) - k* (K + lambda_cov Sigma)^-1 k*^T)
+
+with ``K`` the (N d x N d) kernel matrix ``[k(t_i, t_j) I_d]``, ``k*`` the
+(d x N d) row ``[k(t*, t_n) I_d]``, ``Sigma = blockdiag(Sigma_n)`` and ``mu`` the
+stacked means.  The thesis (Eq. 3.2) prints ``Sigma^-1``: a typo; the paper uses
+``Sigma``.  Far from the data ``k* -> 0``, so the mean tends to 0 and the
+covariance to ``(N / lambda_cov) k(t, t)``.
+
+Derivative mode: the output is ``xi = [x, dx/dt]`` (d = 2 o) and every kernel
+block is the analytic covariance of a function and its derivative::
+
+    [[k,          dk/dt'       ],        dk/dt'       =  k r / l^2
+     [dk/dt,      d2k/dt dt'   ]] (x) I_o  with  dk/dt =  -k r / l^2,   r = t - t'
+                                              d2k/dt dt' = k (1 / l^2 - r^2 / l^4)
+
+so ``k(t*, t*) = diag(1, 1 / l^2) (x) I_o``.
+
+Linear algebra: ``K + lambda Sigma`` is factorised once per lambda by Cholesky,
+``(K + lambda Sigma)^-1 mu`` is a Cholesky solve and the covariance uses
+triangular solves with ``L`` (no explicit inverse).  Unknowns are ordered
+dimension-major (output ``o``, then entry ``n``, then derivative order ``p``): the
+kernel part is ``I_o (x) K_t`` and the right-hand sides of output ``o`` are zero
+above block ``o``, so their triangular solves skip those rows.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.linalg import LinAlgError, cho_solve, cholesky, solve_triangular
+
+from learning.database import DEFAULT_VIA_VARIANCE, VIA_DT_TOL, ReferenceDatabase, insert_via_points
+
+FloatArray = NDArray[np.float64]
+
+
+def kernel(ta: ArrayLike, tb: ArrayLike, length_scale: float) -> FloatArray:
+    """Squared-exponential kernel matrix ``exp(-(ta_i - tb_j)^2 / (2 l^2))``, shape (Na, Nb)."""
+    r = np.asarray(ta, dtype=np.float64)[:, None] - np.asarray(tb, dtype=np.float64)[None, :]
+    return np.exp(-0.5 * (r / length_scale) ** 2)
+
+
+def kernel_blocks(ta: ArrayLike, tb: ArrayLike, length_scale: float, derivatives: bool) -> FloatArray:
+    """Kernel blocks ``cov([f(ta_i), f'(ta_i)], [f(tb_j), f'(tb_j)])``, shape (Na, P, Nb, P).
+
+    ``P = 2`` in derivative mode (see the module docstring), else ``P = 1``.
+    """
+    a = np.asarray(ta, dtype=np.float64)
+    b = np.asarray(tb, dtype=np.float64)
+    r = a[:, None] - b[None, :]
+    inv_l2 = 1.0 / length_scale**2
+    k = np.exp(-0.5 * r * r * inv_l2)
+    if not derivatives:
+        return k[:, None, :, None]
+    out = np.empty((len(a), 2, len(b), 2))
+    out[:, 0, :, 0] = k
+    out[:, 0, :, 1] = k * r * inv_l2  # d k / d tb
+    out[:, 1, :, 0] = -k * r * inv_l2  # d k / d ta
+    out[:, 1, :, 1] = k * (inv_l2 - r * r * inv_l2 * inv_l2)  # d2 k / d ta d tb
+    return out
+
+
+def prior_covariance(length_scale: float, derivatives: bool) -> FloatArray:
+    """``k(t, t)`` blocks (P, P): ``[[1]]`` or ``diag(1, 1 / l^2)``."""
+    return np.diag([1.0, 1.0 / length_scale**2]) if derivatives else np.ones((1, 1))
+
+
+def check_hyperparameters(length_scale: float, lambda_mean: float, lambda_cov: float) -> None:
+    for name, v in (("length_scale", length_scale), ("lambda_mean", lambda_mean), ("lambda_cov", lambda_cov)):
+        if not (math.isfinite(v) and v > 0):
+            raise ValueError(f"KMP: {name} must be finite and > 0, got {v}")
+
+
+def system_matrix(db: ReferenceDatabase, length_scale: float, lam: float, derivatives: bool) -> FloatArray:
+    """``K + lam Sigma`` in dimension-major order, shape (N d, N d); see the module docstring."""
+    N, d = db.mean.shape
+    P = 2 if derivatives else 1
+    O = d // P
+    B = N * P
+    Kt = kernel_blocks(db.t, db.t, length_scale, derivatives).reshape(B, B)
+    A = np.empty((O, B, O, B))
+    for o in range(O):
+        for o2 in range(O):
+            A[o, :, o2, :] = Kt if o == o2 else 0.0
+    # Sigma_n[(p, o), (p', o')] is added at row (o, n, p), column (o', n, p')
+    i_n, i_p, i_o, i_p2, i_o2 = np.meshgrid(
+        np.arange(N), np.arange(P), np.arange(O), np.arange(P), np.arange(O), indexing="ij", sparse=True
+    )
+    flat = ((i_o * B + i_n * P + i_p) * (O * B) + i_o2 * B + i_n * P + i_p2).ravel()
+    A.reshape(-1)[flat] += lam * db.cov.reshape(N, P, O, P, O).ravel()
+    return A.reshape(N * d, N * d)
+
+
+def factorize(A: FloatArray, lam: float) -> FloatArray:
+    """Lower Cholesky factor of ``K + lam Sigma``; ValueError if it is not positive definite."""
+    try:
+        return cholesky(A, lower=True, check_finite=False)
+    except LinAlgError:
+        raise ValueError(
+            f"KMP: K + {lam:g} * Sigma is not positive definite: the database covariances are singular where "
+            "kernel rows coincide (repeated times?); regularise the covariances or raise lambda"
+        ) from None
+
+
+@dataclass(frozen=True, eq=False)
+class KMPState:
+    """Everything a prediction needs: database, factors and weights.
+
+    ``alpha`` (O, N P) is ``(K + lambda_mean Sigma)^-1 mu`` in dimension-major order;
+    ``L_mean`` and ``L_cov`` are lower Cholesky factors (N d, N d).
+    """
+
+    db: ReferenceDatabase
+    length_scale: float
+    lambda_mean: float
+    lambda_cov: float
+    derivatives: bool
+    L_mean: FloatArray
+    L_cov: FloatArray
+    alpha: FloatArray
+
+
+def kmp_fit(
+    db: ReferenceDatabase, length_scale: float, lambda_mean: float, lambda_cov: float, derivatives: bool
+) -> KMPState:
+    """Factorise ``K + lambda Sigma`` and solve for the mean weights (see :class:`KMPState`)."""
+    check_hyperparameters(length_scale, lambda_mean, lambda_cov)
+    N, d = db.mean.shape
+    P = 2 if derivatives else 1
+    if d % P:
+        raise ValueError(f"KMP derivative mode needs outputs [x, dx/dt] of even dimension, got d = {d}")
+    O = d // P
+    L_mean = factorize(system_matrix(db, length_scale, lambda_mean, derivatives), lambda_mean)
+    L_cov = (
+        L_mean
+        if lambda_cov == lambda_mean
+        else factorize(system_matrix(db, length_scale, lambda_cov, derivatives), lambda_cov)
+    )
+    mu = db.mean.reshape(N, P, O).transpose(2, 0, 1).reshape(-1)
+    alpha = cho_solve((L_mean, True), mu, check_finite=False).reshape(O, N * P)
+    return KMPState(db, length_scale, lambda_mean, lambda_cov, derivatives, L_mean, L_cov, alpha)
+
+
+def check_query(t_star: ArrayLike) -> FloatArray:
+    t = np.asarray(t_star, dtype=np.float64)
+    if t.ndim == 0:
+        t = t[None]
+    if t.ndim != 1 or not np.all(np.isfinite(t)):
+        raise ValueError(f"KMP: query times must be finite with shape (M,), got shape {t.shape}")
+    return t
+
+
+def kmp_mean(state: KMPState, t_star: ArrayLike) -> FloatArray:
+    """Predicted means (M, d) at ``t_star`` (M,)."""
+    t = check_query(t_star)
+    N, d = state.db.mean.shape
+    P = 2 if state.derivatives else 1
+    Kq = kernel_blocks(t, state.db.t, state.length_scale, state.derivatives).reshape(len(t) * P, N * P)
+    return (Kq @ state.alpha.T).reshape(len(t), P * (d // P))
+
+
+def kmp_covariance(state: KMPState, t_star: ArrayLike) -> FloatArray:
+    """Predicted covariances (M, d, d) at ``t_star`` (M,)."""
+    t = check_query(t_star)
+    N, d = state.db.mean.shape
+    M = len(t)
+    P = 2 if state.derivatives else 1
+    O = d // P
+    B = N * P  # rows per output block
+    Kq = kernel_blocks(t, state.db.t, state.length_scale, state.derivatives).reshape(M * P, B)
+    # W_o = L^-1 e_o (x) k*^T; rows of blocks before o are zero, so solve from block o on
+    W = []
+    for o in range(O):
+        rhs = np.zeros(((O - o) * B, M * P))
+        rhs[:B] = Kq.T
+        W.append(solve_triangular(state.L_cov[o * B :, o * B :], rhs, lower=True, check_finite=False))
+    cross = np.empty((M, P, O, P, O))
+    for o in range(O):
+        for o2 in range(o, O):
+            # sum over the rows both have: blocks o2 .. O-1
+            a = W[o][(o2 - o) * B :].reshape(-1, M, P)
+            b = W[o2].reshape(-1, M, P)
+            blk = np.einsum("rqa,rqb->qab", a, b)
+            cross[:, :, o, :, o2] = blk
+            cross[:, :, o2, :, o] = np.swapaxes(blk, 1, 2)
+    prior = np.einsum("ab,ij->aibj", prior_covariance(state.length_scale, state.derivatives), np.eye(O))
+    cov = (len(state.db) / state.lambda_cov) * (prior[None] - cross)
+    cov = cov.reshape(M, d, d)
+    return 0.5 * (cov + np.swapaxes(cov, 1, 2))
+
+
+class KMP:
+    """Kernelized movement primitive over a :class:`~learning.database.ReferenceDatabase`.
+
+    Parameters
+    ----------
+    length_scale : float
+        Kernel length scale ``l`` in the units of the database times.
+    lambda_mean : float
+        Regularisation of the mean, ``lambda`` in ``(K + lambda Sigma)^-1 mu``.
+    lambda_cov : float
+        Regularisation of the covariance, ``lambda_c``.
+    derivatives : bool
+        Outputs are ``[x, dx/dt]`` and the kernel carries its time-derivative blocks.
+    via_variance : float
+        Covariance ``via_variance * I`` of via points given without one.
+
+    Examples
+    --------
+    >>> kmp = KMP(length_scale=0.1).fit(db)                            # doctest: +SKIP
+    >>> mean, cov = kmp.with_via_points([(1.0, end, None)]).predict(t)  # doctest: +SKIP
+    """
+
+    def __init__(
+        self,
+        length_scale: float = 0.1,
+        lambda_mean: float = 1.0,
+        lambda_cov: float = 1.0,
+        derivatives: bool = False,
+        via_variance: float = DEFAULT_VIA_VARIANCE,
+    ) -> None:
+        check_hyperparameters(length_scale, lambda_mean, lambda_cov)
+        if not (math.isfinite(via_variance) and via_variance >= 0):
+            raise ValueError(f"KMP: via_variance must be finite and >= 0, got {via_variance}")
+        self.length_scale = float(length_scale)
+        self.lambda_mean = float(lambda_mean)
+        self.lambda_cov = float(lambda_cov)
+        self.derivatives = bool(derivatives)
+        self.via_variance = float(via_variance)
+
+    def fit(self, db: ReferenceDatabase) -> KMP:
+        """Factorise for ``db``; returns ``self``."""
+        if not isinstance(db, ReferenceDatabase):
+            raise ValueError(f"KMP.fit expects a ReferenceDatabase, got {type(db).__name__}")
+        self.state_ = kmp_fit(db, self.length_scale, self.lambda_mean, self.lambda_cov, self.derivatives)
+        return self
+
+    @property
+    def database_(self) -> ReferenceDatabase:
+        """The (possibly via-point modulated) database of the fitted KMP."""
+        return self._state().db
+
+    def _state(self) -> KMPState:
+        if not hasattr(self, "state_"):
+            raise ValueError("KMP is not fitted: call fit(db) first")
+        return self.state_
+
+    def with_via_points(self, vias: Sequence[tuple], dt_tol: float = VIA_DT_TOL) -> KMP:
+        """A new KMP fitted on the database modulated by via points; ``self`` is unchanged.
+
+        Parameters
+        ----------
+        vias : sequence of tuples
+            ``(t, mean (d,))`` or ``(t, mean (d,), cov (d, d) or None)``; a database
+            entry within ``dt_tol`` of ``t`` is replaced, otherwise the via point is inserted.
+        """
+        db = insert_via_points(self._state().db, vias, dt_tol, self.via_variance)
+        return KMP(self.length_scale, self.lambda_mean, self.lambda_cov, self.derivatives, self.via_variance).fit(db)
+
+    def predict_mean(self, t_star: ArrayLike) -> FloatArray:
+        """Means (M, d) at ``t_star`` (M,), without the covariance (cheaper)."""
+        return kmp_mean(self._state(), t_star)
+
+    def predict(self, t_star: ArrayLike) -> tuple[FloatArray, FloatArray]:
+        """Means (M, d) and covariances (M, d, d) at ``t_star`` (M,)."""
+        state = self._state()
+        return kmp_mean(state, t_star), kmp_covariance(state, t_star)
