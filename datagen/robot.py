@@ -97,11 +97,11 @@ def parse_urdf() -> tuple[tuple[Joint, ...], tuple[Visual, ...]]:
     path = urdf_path()
     root = ET.parse(path).getroot()
     materials = {
-        m.get("name"): tuple(float(v) for v in m.find("color").get("rgba").split())  # type: ignore[union-attr]
+        m.get("name"): tuple(float(v) for v in m.find("color").get("rgba", "1 1 1 1").split())  # type: ignore[union-attr]
         for m in root.iter("material")
         if m.find("color") is not None
     }
-    joints = []
+    joints: list[Joint] = []
     for j in root.findall("joint"):
         limit = j.find("limit")
         axis = j.find("axis")
@@ -112,7 +112,7 @@ def parse_urdf() -> tuple[tuple[Joint, ...], tuple[Visual, ...]]:
                 parent=j.find("parent").get("link", ""),  # type: ignore[union-attr]
                 child=j.find("child").get("link", ""),  # type: ignore[union-attr]
                 T_parent_joint=_origin(j.find("origin")),
-                axis=np.array([float(v) for v in (axis.get("xyz") if axis is not None else "1 0 0").split()]),
+                axis=np.array([float(v) for v in (axis.get("xyz", "1 0 0") if axis is not None else "1 0 0").split()]),
                 lower=float(limit.get("lower", 0)) if limit is not None else 0.0,
                 upper=float(limit.get("upper", 0)) if limit is not None else 0.0,
             )
@@ -139,15 +139,15 @@ def parse_urdf() -> tuple[tuple[Joint, ...], tuple[Visual, ...]]:
                 Visual(link.get("name", ""), os.path.join(base, fname), scale, _origin(v.find("origin")), rgba)  # type: ignore[arg-type]
             )
     # order joints from the root outwards so FK is one pass
-    children = {j.child for j in joints}
+    children = {jt.child for jt in joints}
     order: list[Joint] = []
-    frontier = [j.parent for j in joints if j.parent not in children][:1]
+    frontier = [jt.parent for jt in joints if jt.parent not in children][:1]
     while frontier:
         parent = frontier.pop()
-        for j in joints:
-            if j.parent == parent:
-                order.append(j)
-                frontier.append(j.child)
+        for jt in joints:
+            if jt.parent == parent:
+                order.append(jt)
+                frontier.append(jt.child)
     return tuple(order), tuple(visuals)
 
 
@@ -253,3 +253,68 @@ def solve_ik(
     lim = joint_limits()
     inside = bool(np.all(q >= lim[:, 0] - 1e-6) and np.all(q <= lim[:, 1] + 1e-6))
     return q, bool(ok) and inside
+
+
+# ------------------------------------------------------- collision geometry
+HAND_LINK = "panda_hand"
+"""Name of the hand link (rigidly fixed to the flange ``panda_link8``)."""
+FLANGE_LINK = "panda_link8"
+"""Name of the flange link, the mounting face of the last arm joint."""
+
+
+@functools.lru_cache(maxsize=1)
+def collision_vertices() -> dict[str, np.ndarray]:
+    """Vertices of every link's collision meshes, in that link's frame.
+
+    Returns
+    -------
+    dict
+        Link name -> ndarray, shape (n, 3), metres, link frame.  Links without
+        collision geometry are absent.
+    """
+    import trimesh
+
+    path = urdf_path()
+    base = os.path.dirname(path)
+    out: dict[str, np.ndarray] = {}
+    for link in ET.parse(path).getroot().findall("link"):
+        parts = []
+        for c in link.findall("collision"):
+            mesh = c.find("geometry/mesh")
+            if mesh is None:
+                continue
+            fname = os.path.join(base, mesh.get("filename", "").replace("package://", ""))
+            scale = np.array([float(s) for s in mesh.get("scale", "1 1 1").split()])
+            loaded: Any = trimesh.load(fname, force="mesh")
+            verts = np.asarray(loaded.vertices, dtype=np.float64) * scale
+            T = _origin(c.find("origin"))
+            parts.append(verts @ T[:3, :3].T + T[:3, 3])
+        if parts:
+            out[link.get("name", "")] = np.concatenate(parts)
+    return out
+
+
+def collision_points(qpos: np.ndarray, T_world_base: np.ndarray = T_WORLD_BASE) -> dict[str, np.ndarray]:
+    """Collision-mesh vertices of every link posed at ``qpos`` (9,): link name -> (n, 3), world frame, m.
+
+    A vertex sampling of the URDF's collision meshes, good for clearance
+    checks against planes and boxes (table, a carried plate) with a margin of
+    a few millimetres; it is not an exact mesh-mesh distance.
+    """
+    poses = link_poses(qpos, T_world_base)
+    return {name: verts @ poses[name][:3, :3].T + poses[name][:3, 3] for name, verts in collision_vertices().items()}
+
+
+def place_on_link(actor: Any, robot: Any, link_name: str, T_link_actor: np.ndarray) -> np.ndarray:
+    """Move a (kinematic) SAPIEN actor so that it rides rigidly on a link.
+
+    ``T_world_actor = T_world_link @ T_link_actor``.
+
+    Call after every ``robot.set_qpos``; returns T_world_actor (4, 4).
+    """
+    import sapien
+
+    T_world_link = find_link(robot, link_name).entity_pose.to_transformation_matrix()
+    T = np.asarray(T_world_link, dtype=np.float64) @ np.asarray(T_link_actor, dtype=np.float64)
+    actor.set_pose(sapien.Pose(T))
+    return T

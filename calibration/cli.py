@@ -1,0 +1,258 @@
+"""``python -m calibration {capture-sim, intrinsics, handeye}``.
+
+Bad input ends with one line, ``calibration: error: <what is wrong and what
+was expected>``, and exit status 2; outputs are checked before any work so
+that nothing is computed only to be refused, and are written atomically.
+Pictures (reprojection overlays and a rerun recording) go to ``--viz DIR``,
+by default beside ``--out`` as ``<out stem>_viz/``; ``--no-viz`` skips them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import sys
+import tempfile
+from collections.abc import Sequence
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from calibration.board import parse_board
+from calibration.errors import CalibrationError
+from calibration.io import check_writable, replace_dir_atomic, write_json
+
+EXIT_BAD_INPUT = 2
+
+
+def _viz_dir(args: argparse.Namespace) -> Path | None:
+    if args.no_viz:
+        return None
+    out = Path(args.out)
+    return Path(args.viz) if args.viz else out.with_name(f"{out.stem}_viz")
+
+
+def _write_viz_dir(viz: Path, overwrite: bool, fill: object) -> None:
+    """Build the picture directory under a temporary name and move it into place."""
+    viz.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{viz.name}.", suffix=".tmp", dir=viz.parent))
+    try:
+        fill(tmp)  # type: ignore[operator]
+        replace_dir_atomic(tmp, viz, overwrite)
+    finally:
+        if tmp.exists():
+            shutil.rmtree(tmp, ignore_errors=True)
+
+
+# ----------------------------------------------------------------- commands
+def cmd_capture_sim(args: argparse.Namespace) -> int:
+    from calibration.capture import CaptureConfig, simulate, write_capture
+    from calibration.render import RenderConfig
+
+    board = parse_board(args.board, args.square)
+    out = Path(args.out)
+    check_writable(out, args.overwrite, "--out")
+    if args.supersample < 1:
+        raise CalibrationError(f"--supersample: expected an integer >= 1, got {args.supersample}")
+    config = CaptureConfig(
+        n_poses=args.poses,
+        seed=args.seed,
+        board=board,
+        noise_std=args.noise,
+        blur_sigma=args.blur,
+        render=replace(RenderConfig(), supersample=args.supersample, shadows=not args.no_shadows),
+    )
+    capture = simulate(config, progress=not args.quiet)
+    write_capture(capture, config, out, args.overwrite)
+    s = capture.stats
+    print(
+        f"capture-sim: {len(capture.images)} images of a {board.describe()} board in {out}; "
+        f"pairwise rotation median {s['median_rotation_deg']:.1f} deg, max {s['max_rotation_deg']:.1f} deg, "
+        f"axis spread {s['axis_spread']:.2f}; rejected candidates {s['rejections']}"
+    )
+    return 0
+
+
+def cmd_intrinsics(args: argparse.Namespace) -> int:
+    from calibration.corners import DetectorConfig
+    from calibration.intrinsics import IntrinsicsConfig, format_table
+    from calibration.pipeline import intrinsics_overlays, run_intrinsics
+    from calibration.viz import write_png
+
+    board = parse_board(args.board, args.square)
+    out = check_writable(args.out, args.overwrite, "--out")
+    viz = _viz_dir(args)
+    if viz is not None:
+        check_writable(viz, args.overwrite, "--viz")
+    config = IntrinsicsConfig(
+        distortion=args.distortion,
+        outlier_factor=args.outlier_factor,
+        outlier_min_px=args.outlier_min_px,
+        drop_outliers=args.drop_outliers,
+    )
+    result, det = run_intrinsics(args.images, board, config, DetectorConfig(detector=args.detector), not args.quiet)
+    data = result.as_dict()
+    data["board"] = {"cols": board.cols, "rows": board.rows, "square": board.square}
+    write_json(out, data, args.overwrite)
+    print(format_table(result))
+    if result.outliers and not args.drop_outliers:
+        print(
+            f"{len(result.outliers)} view(s) far above the rest; rerun with --drop-outliers to calibrate without them"
+        )
+    print(f"wrote {out}")
+    if viz is not None:
+        overlays = intrinsics_overlays(det, board, result)
+
+        def fill(tmp: Path) -> None:
+            for name, img in overlays.items():
+                write_png(tmp / f"{Path(name).stem}_overlay.png", img)
+
+        _write_viz_dir(viz, args.overwrite, fill)
+        print(f"wrote overlays to {viz}")
+    return 0
+
+
+def cmd_handeye(args: argparse.Namespace) -> int:
+    from calibration.corners import DetectorConfig
+    from calibration.handeye import ALL_METHODS
+    from calibration.pipeline import format_handeye, handeye_overlays, run_handeye_images, run_handeye_samples
+    from calibration.refine import RefineConfig
+    from calibration.viz import write_png, write_recording
+
+    out = check_writable(args.out, args.overwrite, "--out")
+    viz = _viz_dir(args)
+    if viz is not None:
+        check_writable(viz, args.overwrite, "--viz")
+    methods = tuple(m.strip().upper() for m in args.methods.split(",")) if args.methods else ALL_METHODS
+    unknown = [m for m in methods if m not in ALL_METHODS]
+    if unknown:
+        raise CalibrationError(
+            f"--methods: unknown {unknown}; expected a comma-separated subset of {list(ALL_METHODS)}"
+        )
+    if args.samples:
+        if args.images or args.robot_poses or args.camera or args.refine_intrinsics:
+            raise CalibrationError("give either --samples, or --images with --robot-poses and --camera, not both")
+        run = run_handeye_samples(args.samples, methods=methods)
+    else:
+        missing = [f"--{n.replace('_', '-')}" for n in ("images", "robot_poses", "camera") if not getattr(args, n)]
+        if missing:
+            raise CalibrationError(f"handeye from images needs {', '.join(missing)} (or use --samples samples.json)")
+        board = parse_board(args.board, args.square)
+        run = run_handeye_images(
+            args.images,
+            args.robot_poses,
+            args.camera,
+            board,
+            refine=RefineConfig(intrinsics=args.refine_intrinsics),
+            methods=methods,
+            detector=DetectorConfig(detector=args.detector),
+            progress=not args.quiet,
+        )
+    write_json(out, run.report, args.overwrite)
+    print(format_handeye(json.loads(json.dumps(_plain(run.report)))))
+    print(f"wrote {out}")
+    if viz is not None:
+        overlays = handeye_overlays(run) if run.corners is not None else {}
+        X = np.asarray(run.report["T_base_camera"])
+        Y = np.asarray(run.report["T_gripper_board"])
+
+        def fill(tmp: Path) -> None:
+            for name, img in overlays.items():
+                write_png(tmp / f"{Path(name).stem}_reprojection.png", img)
+            images = None
+            if run.files:
+                from calibration.corners import read_image
+
+                images = [read_image(f) for f in run.files]
+            write_recording(
+                tmp / "handeye.rrd",
+                X,
+                run.K if run.K is not None else np.array([[500.0, 0, 320], [0, 500, 240], [0, 0, 1]]),
+                run.image_size or (640, 480),
+                run.T_base_gripper,
+                Y,
+                run.T_camera_board,
+                run.points if run.points is not None else np.zeros((1, 3)),
+                images,
+                run.names or None,
+            )
+
+        _write_viz_dir(viz, args.overwrite, fill)
+        print(f"wrote {len(overlays)} overlays and handeye.rrd to {viz}")
+    return 0
+
+
+def _plain(obj: object) -> object:
+    from calibration.io import to_jsonable
+
+    return to_jsonable(obj)
+
+
+# ------------------------------------------------------------------- parser
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m calibration", description=__doc__.splitlines()[0])
+    sub = p.add_subparsers(dest="command", required=True)
+
+    def common(sp: argparse.ArgumentParser, square: float) -> None:
+        sp.add_argument("--board", default="9x6", help="inner corners COLSxROWS (default 9x6)")
+        sp.add_argument("--square", type=float, default=square, help=f"square size in metres (default {square})")
+        sp.add_argument("--overwrite", action="store_true", help="replace existing outputs")
+        sp.add_argument("--quiet", action="store_true", help="no progress bar")
+
+    c = sub.add_parser("capture-sim", help="render a calibration capture in the simulated workcell")
+    c.add_argument("--out", required=True, help="output directory (images/, robot_poses.json, ground_truth.json)")
+    c.add_argument("--poses", type=int, default=20, help="number of robot poses / images (default 20)")
+    c.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    c.add_argument("--noise", type=float, default=0.0, help="Gaussian pixel noise, grey levels of 255 (default 0)")
+    c.add_argument("--blur", type=float, default=0.0, help="Gaussian blur sigma in pixels (default 0)")
+    c.add_argument("--supersample", type=int, default=3, help="render at this multiple, then average (default 3)")
+    c.add_argument("--no-shadows", action="store_true", help="render without shadows")
+    common(c, 0.03)
+    c.set_defaults(func=cmd_capture_sim)
+
+    i = sub.add_parser("intrinsics", help="calibrate the camera from chessboard images")
+    i.add_argument("--images", required=True, help="directory of images or a glob pattern (quote it)")
+    i.add_argument("--out", required=True, help="camera.json to write")
+    i.add_argument("--drop-outliers", action="store_true", help="recalibrate without views far above the rest")
+    i.add_argument("--distortion", default="k1k2p1p2", choices=["none", "k1k2", "k1k2p1p2", "k1k2p1p2k3"])
+    i.add_argument("--outlier-factor", type=float, default=2.5, help="outlier: RMS above this x median (default 2.5)")
+    i.add_argument("--outlier-min-px", type=float, default=0.25, help="... and this many px above it (default 0.25)")
+    i.add_argument("--detector", default="auto", choices=["auto", "classic", "sb"])
+    i.add_argument("--viz", help="directory for overlays (default <out stem>_viz beside --out)")
+    i.add_argument("--no-viz", action="store_true", help="write no pictures")
+    common(i, 0.025)
+    i.set_defaults(func=cmd_intrinsics)
+
+    h = sub.add_parser("handeye", help="eye-to-hand calibration: T_base_camera")
+    h.add_argument("--images", help="directory of images (paired with --robot-poses)")
+    h.add_argument("--robot-poses", help="robot_poses.json: T_base_gripper per image")
+    h.add_argument("--camera", help="camera.json from `intrinsics`")
+    h.add_argument("--samples", help="samples.json: [{T_base_gripper, T_camera_board}, ...] instead of images")
+    h.add_argument("--out", required=True, help="handeye.json to write")
+    h.add_argument("--methods", help=f"comma-separated subset of {','.join(('TSAI', 'PARK', '...'))} (default all)")
+    h.add_argument("--detector", default="auto", choices=["auto", "classic", "sb"])
+    h.add_argument(
+        "--refine-intrinsics",
+        action="store_true",
+        help="also refine fx, fy, cx, cy, k1, k2, p1, p2 with the hand-eye chain (written as camera_refined)",
+    )
+    h.add_argument("--viz", help="directory for overlays and handeye.rrd (default <out stem>_viz beside --out)")
+    h.add_argument("--no-viz", action="store_true", help="write no pictures")
+    common(h, 0.03)
+    h.set_defaults(func=cmd_handeye)
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the CLI; returns the exit status (2 for bad input)."""
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args.func(args))
+    except CalibrationError as exc:
+        print(f"calibration: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except OSError as exc:
+        print(f"calibration: error: {exc.strerror or exc}: {exc.filename or ''}".rstrip(": "), file=sys.stderr)
+        return EXIT_BAD_INPUT

@@ -1,0 +1,359 @@
+"""The user-facing procedures behind the CLI: intrinsics from images, hand-eye from images or pose pairs.
+
+Each procedure validates its input up front (raising CalibrationError with
+one line that names the problem), computes, and returns a plain dict in the
+layout of its JSON output plus what the pictures need.  Nothing here writes
+files; :mod:`calibration.cli` does.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+from tqdm import tqdm
+
+from calibration.board import Chessboard
+from calibration.board_pose import BoardPose, BoardPoseConfig, board_pose, solve_pnp
+from calibration.corners import DetectorConfig, detect_corners, list_images, read_image
+from calibration.errors import CalibrationError
+from calibration.handeye import (
+    ALL_METHODS,
+    HandEyeConfig,
+    HandEyeSolution,
+    calibrate_hand_eye,
+    consistency,
+    virtual_points,
+)
+from calibration.intrinsics import MIN_VIEWS, IntrinsicsConfig, IntrinsicsResult, calibrate_intrinsics
+from calibration.io import load_camera, load_robot_poses, load_samples
+from calibration.refine import RefineConfig, RefineResult, project_views, refine_poses, refine_reprojection
+from calibration.viz import draw_overlay
+from geometry.transforms import rotation_error_deg
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass
+class Detections:
+    """Corners found per image file."""
+
+    files: list[Path]
+    corners: dict[str, FloatArray | None]  # file name -> (m, 2) px or None
+    image_size: tuple[int, int]  # (width, height) px
+
+
+def detect_all(
+    files: list[Path], board: Chessboard, config: DetectorConfig | None = None, progress: bool = True
+) -> Detections:
+    """Read every image and detect the board; all images must share one size.
+
+    Raises
+    ------
+    CalibrationError
+        For an unreadable image, mixed image sizes, or duplicate file names.
+    """
+    config = config or DetectorConfig()
+    names = [f.name for f in files]
+    if len(set(names)) != len(names):
+        raise CalibrationError("--images: two image files share a name; put each capture in its own directory")
+    corners: dict[str, FloatArray | None] = {}
+    size: tuple[int, int] | None = None
+    for f in tqdm(files, desc="corners", unit="img", disable=not progress):
+        img = read_image(f)
+        s = (int(img.shape[1]), int(img.shape[0]))
+        if size is None:
+            size = s
+        elif s != size:
+            raise CalibrationError(
+                f"image {f} is {s[0]}x{s[1]} but the first image is {size[0]}x{size[1]}; one camera only"
+            )
+        corners[f.name] = detect_corners(img, board, config)
+    assert size is not None
+    return Detections(files, corners, size)
+
+
+# ----------------------------------------------------------------- intrinsics
+def intrinsics_overlays(det: Detections, board: Chessboard, result: IntrinsicsResult) -> dict[str, NDArray[np.uint8]]:
+    """Overlay per image: detected corners and their reprojection through the calibrated camera."""
+    out = {}
+    obj = board.object_points()
+    for f in det.files:
+        c = det.corners[f.name]
+        if c is None:
+            out[f.name] = draw_overlay(read_image(f), None, None, f"{f.name}: board not found", ok=False)
+            continue
+        T, _ = solve_pnp(c, obj, result.K, result.dist)
+        uv, _ = cv2.projectPoints(obj, cv2.Rodrigues(T[:3, :3])[0], T[:3, 3], result.K, result.dist)
+        uv = np.asarray(uv, dtype=np.float64).reshape(-1, 2)
+        rms = float(np.sqrt(np.mean(np.sum((uv - c) ** 2, axis=1))))
+        note = result.rejected.get(f.name, "outlier" if f.name in result.outliers else "")
+        out[f.name] = draw_overlay(read_image(f), c, uv, f"{f.name}: {rms:.3f} px {note}".rstrip(), ok=not note)
+    return out
+
+
+def run_intrinsics(
+    images: str | os.PathLike[str],
+    board: Chessboard,
+    config: IntrinsicsConfig | None = None,
+    detector: DetectorConfig | None = None,
+    progress: bool = True,
+) -> tuple[IntrinsicsResult, Detections]:
+    """Detect the board in every image and calibrate the camera."""
+    det = detect_all(list_images(images), board, detector, progress)
+    return calibrate_intrinsics(det.corners, board, det.image_size, config or IntrinsicsConfig()), det
+
+
+# ------------------------------------------------------------------- hand-eye
+@dataclass
+class HandEyeRun:
+    """Everything a hand-eye run produced: the report (handeye.json) and the data for pictures."""
+
+    report: dict[str, Any]
+    solution: HandEyeSolution
+    refined: RefineResult | None
+    T_base_gripper: FloatArray  # (n, 4, 4) of the pairs used
+    T_camera_board: FloatArray  # (n, 4, 4)
+    names: list[str] = field(default_factory=list)  # image names of the pairs used
+    corners: FloatArray | None = None  # (n, m, 2) detections of the pairs used
+    files: list[Path] = field(default_factory=list)  # image files of the pairs used
+    K: FloatArray | None = None
+    dist: FloatArray | None = None
+    image_size: tuple[int, int] | None = None
+    points: FloatArray | None = None  # (m, 3) board points
+
+
+def pair_images_with_poses(files: list[Path], names: list[str] | None, T_base_gripper: FloatArray) -> FloatArray:
+    """Robot pose (n, 4, 4) for each image file, by name when the pose file names images, else by order."""
+    if names is None:
+        if len(files) != len(T_base_gripper):
+            raise CalibrationError(
+                f"{len(files)} images but {len(T_base_gripper)} robot poses; they must pair up one to one "
+                "(name the images in robot_poses.json to pair by name)"
+            )
+        return T_base_gripper
+    by_name = dict(zip(names, T_base_gripper))
+    have = {f.name for f in files}
+    missing = sorted(have - set(by_name))
+    extra = sorted(set(by_name) - have)
+    if missing or extra:
+        raise CalibrationError(
+            f"{len(files)} images but {len(names)} robot poses: "
+            + (f"no pose for {missing[:3]}{'...' if len(missing) > 3 else ''}; " if missing else "")
+            + (f"no image for poses of {extra[:3]}{'...' if len(extra) > 3 else ''}" if extra else "")
+        )
+    return np.stack([by_name[f.name] for f in files])
+
+
+def _method_table(solution: HandEyeSolution) -> dict[str, Any]:
+    return {name: r.as_dict() for name, r in solution.methods.items()}
+
+
+def _residuals(g: FloatArray, c: FloatArray, X: FloatArray, Y: FloatArray, pts: FloatArray) -> dict[str, float]:
+    point, rot, trans = consistency(g, c, X, Y, pts)
+    return {"point_mm": point, "rotation_deg": rot, "translation_mm": trans}
+
+
+def run_handeye_images(
+    images: str | os.PathLike[str],
+    robot_poses: str | os.PathLike[str],
+    camera: str | os.PathLike[str],
+    board: Chessboard,
+    handeye: HandEyeConfig | None = None,
+    pose_check: BoardPoseConfig | None = None,
+    refine: RefineConfig | None = None,
+    detector: DetectorConfig | None = None,
+    methods: tuple[str, ...] = ALL_METHODS,
+    progress: bool = True,
+) -> HandEyeRun:
+    """Hand-eye calibration from images, robot poses and intrinsics (see the module docstring of handeye)."""
+    handeye, pose_check, refine = handeye or HandEyeConfig(), pose_check or BoardPoseConfig(), refine or RefineConfig()
+    files = list_images(images)
+    names, T_bg_all = load_robot_poses(robot_poses)
+    T_bg_all = pair_images_with_poses(files, names, T_bg_all)
+    cam = load_camera(camera)
+    det = detect_all(files, board, detector, progress)
+    if cam["image_size"] is not None and tuple(cam["image_size"]) != det.image_size:
+        w, h = cam["image_size"]
+        raise CalibrationError(
+            f"the images are {det.image_size[0]}x{det.image_size[1]} but {camera} was calibrated at {w}x{h}"
+        )
+    found = [f for f in files if det.corners[f.name] is not None]
+    if not found:
+        raise CalibrationError(
+            f"the {board.cols}x{board.rows} board was found in none of the {len(files)} images; "
+            "check --board: it counts INNER corners as COLSxROWS (a board of 10x7 squares is 9x6)"
+        )
+    K, dist = cam["K"], cam["dist"]
+    obj = board.object_points()
+    views: dict[str, Any] = {}
+    used: list[int] = []
+    poses: dict[int, BoardPose] = {}
+    for i, f in enumerate(files):
+        c = det.corners[f.name]
+        if c is None:
+            views[f.name] = {"used": False, "reason": "board not found"}
+            continue
+        bp = board_pose(c, obj, K, dist, det.image_size, pose_check)
+        poses[i] = bp
+        views[f.name] = {"used": bp.agree, "reason": bp.message, "pnp": bp.as_dict()}
+        if bp.agree:
+            used.append(i)
+    warnings = [f"{f.name}: rejected, {v['reason']}" for f in files if not (v := views[f.name])["used"]]
+    if len(used) < MIN_VIEWS:
+        raise CalibrationError(
+            f"only {len(used)} usable views (board found and OpenCV/pycolmap poses agree) of {len(files)}; "
+            f"at least {MIN_VIEWS} are needed"
+        )
+    g = T_bg_all[used]
+    c_poses = np.stack([poses[i].T_camera_board for i in used])
+    corners = np.stack([det.corners[files[i].name] for i in used])  # type: ignore[misc]
+    solution = calibrate_hand_eye(g, c_poses, obj, handeye, methods)
+    warnings += solution.warnings
+    X0, Y0 = solution.T_base_camera, solution.T_gripper_board
+    ref = refine_reprojection(g, corners, obj, K, dist, X0, Y0, refine)
+    refined = ref.success and ref.rms <= ref.initial_rms + 1e-9
+    if refined:
+        X, Y = ref.T_base_camera, ref.T_gripper_board
+    else:
+        warnings.append(f"refinement did not improve the reprojection error ({ref.message}); keeping {solution.best}")
+        X, Y = X0, Y0
+    if refined and refine.intrinsics:
+        warnings.append(
+            "the intrinsics were refined with the hand-eye chain: use camera_refined (K, dist) of this file together "
+            "with its T_base_camera, not camera.json"
+        )
+    per_view = dict(zip([files[i].name for i in used], ref.per_view_rms.tolist()))
+    for name, e in per_view.items():
+        views[name]["reprojection_rms_px"] = e
+    report = {
+        "T_base_camera": X,
+        "T_gripper_board": Y,
+        "method": solution.best,
+        "refined": refined,
+        "methods": _method_table(solution),
+        "residuals": {
+            **_residuals(g, c_poses, X, Y, obj),
+            "reprojection_rms_px": ref.rms,
+            "reprojection_rms_px_before_refinement": ref.initial_rms,
+        },
+        "refinement": ref.as_dict(),
+        "refinement_change": {
+            "rotation_deg": rotation_error_deg(X0[:3, :3], X[:3, :3]),
+            "translation_mm": float(1000.0 * np.linalg.norm(X0[:3, 3] - X[:3, 3])),
+        },
+        "pairs_used": len(used),
+        "pairs_total": len(files),
+        "views": views,
+        "motion": solution.motion,
+        "warnings": warnings,
+        "board": {"cols": board.cols, "rows": board.rows, "square": board.square},
+        "camera": {"K": K, "dist": dist, "image_size": list(det.image_size), "source": str(camera)},
+        **(
+            {"camera_refined": {"K": ref.K, "dist": ref.dist, "image_size": list(det.image_size)}}
+            if refined and refine.intrinsics
+            else {}
+        ),
+        "frames": "T_a_b maps b coordinates into a; base = robot base, camera = OpenCV camera, "
+        "gripper = the robot's reported TCP frame, board = first inner corner, z into the board",
+    }
+    K_out = ref.K if refined and refine.intrinsics and ref.K is not None else K
+    d_out = ref.dist if refined and refine.intrinsics and ref.dist is not None else dist
+    return HandEyeRun(
+        report,
+        solution,
+        ref,
+        g,
+        c_poses,
+        [files[i].name for i in used],
+        corners,
+        [files[i] for i in used],
+        K_out,
+        d_out,
+        det.image_size,
+        obj,
+    )
+
+
+def handeye_overlays(run: HandEyeRun) -> dict[str, NDArray[np.uint8]]:
+    """Overlay per used image: detections and their reprojection through the final T_base_camera, T_gripper_board."""
+    assert run.corners is not None and run.K is not None and run.dist is not None and run.points is not None
+    X = np.asarray(run.report["T_base_camera"])
+    Y = np.asarray(run.report["T_gripper_board"])
+    uv = project_views(X, Y, run.T_base_gripper, run.points, run.K, run.dist)
+    out = {}
+    for f, name, c, p in zip(run.files, run.names, run.corners, uv):
+        rms = float(np.sqrt(np.mean(np.sum((p - c) ** 2, axis=1))))
+        out[name] = draw_overlay(read_image(f), c, p, f"{name}: hand-eye reprojection {rms:.3f} px")
+    return out
+
+
+def run_handeye_samples(
+    samples: str | os.PathLike[str],
+    handeye: HandEyeConfig | None = None,
+    refine: RefineConfig | None = None,
+    methods: tuple[str, ...] = ALL_METHODS,
+) -> HandEyeRun:
+    """Hand-eye calibration from measured pose pairs (samples.json): solve, then refine on pose residuals."""
+    handeye, refine = handeye or HandEyeConfig(), refine or RefineConfig()
+    g, c = load_samples(samples)
+    solution = calibrate_hand_eye(g, c, None, handeye, methods)
+    warnings = list(solution.warnings)
+    pts = virtual_points(handeye.virtual_board_half)
+    X0, Y0 = solution.T_base_camera, solution.T_gripper_board
+    ref = refine_poses(g, c, pts, X0, Y0, refine)
+    if ref.success and ref.rms <= ref.initial_rms + 1e-9:
+        X, Y = ref.T_base_camera, ref.T_gripper_board
+    else:
+        warnings.append(f"refinement did not improve the pose residual ({ref.message}); keeping {solution.best}")
+        X, Y = X0, Y0
+    report = {
+        "T_base_camera": X,
+        "T_gripper_board": Y,
+        "method": solution.best,
+        "refined": bool(X is ref.T_base_camera),
+        "methods": _method_table(solution),
+        "residuals": _residuals(g, c, X, Y, pts),
+        "refinement": ref.as_dict(),
+        "refinement_change": {
+            "rotation_deg": rotation_error_deg(X0[:3, :3], X[:3, :3]),
+            "translation_mm": float(1000.0 * np.linalg.norm(X0[:3, 3] - X[:3, 3])),
+        },
+        "pairs_used": len(g),
+        "pairs_total": len(g),
+        "motion": solution.motion,
+        "warnings": warnings,
+        "residual_points": f"corners of a {2 * handeye.virtual_board_half:g} m cube around the board origin",
+        "frames": "T_a_b maps b coordinates into a; base = robot base, camera = OpenCV camera, "
+        "gripper = the robot's reported TCP frame",
+    }
+    return HandEyeRun(report, solution, ref, g, c, points=pts)
+
+
+def format_handeye(report: dict[str, Any]) -> str:
+    """A short table a person can read: per-method residuals, then the answer."""
+    lines = [f"{'method':<12} {'residual mm':>11} {'rot deg':>8} {'trans mm':>9}  note"]
+    for name, r in report["methods"].items():
+        if r["ok"]:
+            mark = "<- chosen" if name == report["method"] else ""
+            lines.append(
+                f"{name:<12} {r['residual_mm']:11.3f} {r['rotation_deg']:8.4f} {r['translation_mm']:9.3f}  {mark}"
+            )
+        else:
+            lines.append(f"{name:<12} {'failed':>11} {'':>8} {'':>9}  {r['message']}")
+    res = report["residuals"]
+    X = np.asarray(report["T_base_camera"])
+    lines.append(
+        f"final ({report['method']}{' + refinement' if report['refined'] else ''}, {report['pairs_used']} pairs): "
+        f"residual {res['point_mm']:.3f} mm, {res['rotation_deg']:.4f} deg, {res['translation_mm']:.3f} mm"
+        + (f", reprojection {res['reprojection_rms_px']:.3f} px" if "reprojection_rms_px" in res else "")
+    )
+    lines.append(f"camera position in base frame: ({X[0, 3]:.4f}, {X[1, 3]:.4f}, {X[2, 3]:.4f}) m")
+    for w in report["warnings"]:
+        lines.append(f"warning: {w}")
+    return "\n".join(lines)
