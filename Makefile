@@ -8,7 +8,7 @@ STAMP   := .venv/.setup-stamp
 
 # make dataset defaults (override: make dataset SCENES=400 VIEWS=10 ...)
 DATA    ?= data/clamps
-SCENES  ?= 120
+SCENES  ?= 200
 VIEWS   ?= 10
 SEED    ?= 0
 WORKERS ?= 2

@@ -7,7 +7,9 @@ import sys
 from pathlib import Path
 
 from datagen.config import GenConfig, ViewConfig
-from datagen.generate import DatasetError, generate
+from datagen.generate import RENDERERS, DatasetError, generate
+from datagen.render_pyrender import PyrenderUnavailable
+from datagen.vulkan import RenderDeviceError
 from datagen.workcell import CameraModel
 
 
@@ -37,6 +39,13 @@ def generate_parser() -> argparse.ArgumentParser:
     p.add_argument("--workers", type=int, default=1, help="local processes, one SAPIEN scene each")
     p.add_argument("--splits", type=_splits, default=(0.8, 0.1, 0.1), help="train,val,test fractions (by scene)")
     p.add_argument("--depth-noise", choices=["none", "kinect"], default="none")
+    p.add_argument("--renderer", default="sapien", help="sapien (Vulkan) or pyrender (OpenGL through EGL)")
+    p.add_argument(
+        "--ray",
+        metavar="ADDRESS",
+        default=None,
+        help="shard scenes over Ray: local (a private instance), auto, or HOST:PORT; --workers actors",
+    )
     p.add_argument("--overwrite", action="store_true", help="replace a dataset made with other arguments")
     p.add_argument("--preview", action="store_true", help="also write OUT/preview.png (a contact sheet)")
     return p
@@ -49,7 +58,9 @@ def show_parser() -> argparse.ArgumentParser:
     p.add_argument("data", type=Path)
     p.add_argument("--split", default="train")
     p.add_argument("--n", type=int, default=16)
-    p.add_argument("--out", type=Path, default=None, help="sheet PNG (default DATA/preview.png)")
+    p.add_argument(
+        "--out", type=Path, default=None, help="sheet PNG (default DATA/preview.png); the .rrd recording goes beside it"
+    )
     return p
 
 
@@ -62,8 +73,11 @@ def main(argv: list[str] | None = None) -> int:
             a = show_parser().parse_args(argv[1:])
             if a.n < 1:
                 raise DatasetError(f"--n must be >= 1, got {a.n}")
-            path = write_contact_sheet(a.data, a.out or a.data / "preview.png", a.split, a.n)
-            print(f"datagen: wrote {path}")
+            from datagen.recording import write_recording
+
+            sheet = write_contact_sheet(a.data, a.out or a.data / "preview.png", a.split, a.n)
+            rrd = write_recording(a.data, sheet.with_suffix(".rrd"), a.split, a.n)
+            print(f"datagen: wrote {sheet} and {rrd} (open it with: rerun {rrd})")
             return 0
         a = generate_parser().parse_args(argv)
         cfg = GenConfig(
@@ -72,9 +86,18 @@ def main(argv: list[str] | None = None) -> int:
             seed=a.seed,
             splits=a.splits,
             depth_noise=a.depth_noise,
+            renderer=a.renderer,
             view=ViewConfig(camera=CameraModel(width=a.width, height=a.height)),
         )
-        meta = generate(cfg, a.out, workers=a.workers, overwrite=a.overwrite)
+        if a.renderer not in RENDERERS:
+            raise DatasetError(f"--renderer {a.renderer!r} is not available; expected one of {', '.join(RENDERERS)}")
+        if a.ray is not None:
+            from datagen.scaleout import check_address, ray_executor
+
+            check_address(a.ray)
+            meta = generate(cfg, a.out, workers=a.workers, overwrite=a.overwrite, executor=ray_executor(a.ray))
+        else:
+            meta = generate(cfg, a.out, workers=a.workers, overwrite=a.overwrite)
         c = meta["counts"]
         print(
             "datagen: "
@@ -86,7 +109,7 @@ def main(argv: list[str] | None = None) -> int:
 
             print(f"datagen: wrote {write_contact_sheet(a.out, a.out / 'preview.png')}")
         return 0
-    except (DatasetError, FileNotFoundError, ValueError) as exc:
+    except (DatasetError, FileNotFoundError, ValueError, RenderDeviceError, PyrenderUnavailable) as exc:
         print(f"datagen: error: {exc}", file=sys.stderr)
         return 2
 

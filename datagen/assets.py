@@ -23,7 +23,6 @@ Object frames
 from __future__ import annotations
 
 import functools
-import os
 from pathlib import Path
 
 import cv2
@@ -32,6 +31,7 @@ import shapely.geometry as sg
 import trimesh
 
 from datagen import workcell as wc
+from datagen.io import write_png_atomic
 
 ASSET_DIR = Path(__file__).resolve().parents[1] / "assets"
 GENERATED_DIR = ASSET_DIR / "generated"
@@ -206,21 +206,14 @@ def brushed_metal_texture(size: int = TEXTURE_SIZE) -> np.ndarray:
     return np.clip(np.repeat(img[..., None], 3, -1), 0, 255).astype(np.uint8)
 
 
-def _write_png_atomic(path: Path, rgb: np.ndarray) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp.png")
-    cv2.imwrite(str(tmp), cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
-    os.replace(tmp, path)
-
-
 def texture_path(name: str) -> Path:
     """Path of a generated texture PNG (``wood_<k>`` or ``metal``), creating it on first use."""
     path = GENERATED_DIR / "textures" / f"{name}.png"
     if not path.exists():
         if name.startswith("wood_"):
-            _write_png_atomic(path, wood_texture(int(name.split("_")[1])))
+            write_png_atomic(path, wood_texture(int(name.split("_")[1])))
         elif name == "metal":
-            _write_png_atomic(path, brushed_metal_texture())
+            write_png_atomic(path, brushed_metal_texture())
         else:
             raise ValueError(f"unknown texture {name!r}; expected wood_<0..{TEXTURE_VARIANTS - 1}> or metal")
     return path

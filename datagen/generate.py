@@ -18,6 +18,7 @@ import hashlib
 import json
 import os
 import shutil
+import sys
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
@@ -30,13 +31,14 @@ from tqdm import tqdm
 
 from datagen.config import SPLIT_NAMES, GenConfig
 from datagen.depth_noise import apply_depth_noise
-from datagen.io import remove_stale_temporaries, write_json_atomic, write_png_atomic
+from datagen.io import encode_png, remove_stale_temporaries, write_bytes_atomic, write_json_atomic
 from datagen.labels import view_annotations
 from datagen.scene import CATEGORIES, SceneSpec, sample_scene
 
 FORMAT_VERSION = 1
 PARTS = ".parts"
 STAGES = ("scene", "render", "labels", "write")
+RENDERERS = ("sapien", "pyrender")
 
 
 class DatasetError(ValueError):
@@ -92,11 +94,18 @@ def make_renderer(cfg: GenConfig) -> Any:
         from datagen.render_sapien import SapienRenderer
 
         return SapienRenderer(cfg.view.camera)
-    raise DatasetError(f"unknown renderer {cfg.renderer!r}; expected sapien")
+    if cfg.renderer == "pyrender":
+        from datagen.render_pyrender import PyrenderRenderer
+
+        return PyrenderRenderer(cfg.view.camera)
+    raise DatasetError(f"unknown renderer {cfg.renderer!r}; expected sapien or pyrender")
 
 
-def build_scene(cfg: GenConfig, scene_id: int, split: str, out: Path, renderer: Any) -> SceneResult:
-    """Sample, render, label and write one scene; the shard is written last."""
+def render_scene(cfg: GenConfig, scene_id: int, split: str, renderer: Any) -> tuple[SceneResult, dict[str, bytes]]:
+    """Sample, render and label one scene; returns its shard and its encoded files (path -> PNG bytes).
+
+    Nothing is written here, so a remote worker can send the result back to the driver.
+    """
     res = SceneResult(scene_id, split, seconds=dict.fromkeys(STAGES, 0.0))
     t0 = time.perf_counter()
     spec = sample_scene(cfg.seed, scene_id, cfg.views, cfg.scene, cfg.view)
@@ -107,6 +116,7 @@ def build_scene(cfg: GenConfig, scene_id: int, split: str, out: Path, renderer: 
     res.seconds["render"] += t2 - t1
     for k, v in spec.dropped.items():
         res.skipped[f"scene_{k}"] = res.skipped.get(f"scene_{k}", 0) + v
+    files: dict[str, bytes] = {}
     for v, (view, frame) in enumerate(zip(spec.views, frames)):
         ta = time.perf_counter()
         iid = image_id(cfg, scene_id, v)
@@ -117,11 +127,10 @@ def build_scene(cfg: GenConfig, scene_id: int, split: str, out: Path, renderer: 
         depth = apply_depth_noise(frame.depth, cfg.depth_noise, rng)
         tb = time.perf_counter()
         name = f"{iid:06d}.png"
-        write_png_atomic(out / "images" / split / name, frame.rgb)
-        write_png_atomic(out / "depth" / split / name, np.clip(np.round(depth * 1000.0), 0, 65535).astype(np.uint16))
-        tc = time.perf_counter()
+        files[f"images/{split}/{name}"] = encode_png(frame.rgb)
+        files[f"depth/{split}/{name}"] = encode_png(np.clip(np.round(depth * 1000.0), 0, 65535).astype(np.uint16))
         res.seconds["labels"] += tb - ta
-        res.seconds["write"] += tc - tb
+        res.seconds["write"] += time.perf_counter() - tb
         res.images.append(
             {
                 "id": iid,
@@ -137,16 +146,41 @@ def build_scene(cfg: GenConfig, scene_id: int, split: str, out: Path, renderer: 
             }
         )
         res.annotations += [{"image_id": iid, **a} for a in anns]
-    t3 = time.perf_counter()
-    write_json_atomic(out / PARTS / f"{scene_id:06d}.json", res.__dict__)
-    res.seconds["write"] += time.perf_counter() - t3
+    return res, files
+
+
+def write_scene(out: Path, res: SceneResult, files: dict[str, bytes]) -> None:
+    """Write a scene's files atomically, then its shard (last, so a shard means 'complete')."""
+    t0 = time.perf_counter()
+    for rel, data in files.items():
+        write_bytes_atomic(out / rel, data)
+    res.seconds["write"] += time.perf_counter() - t0
+    write_json_atomic(out / PARTS / f"{res.scene_id:06d}.json", res.__dict__)
+
+
+def build_scene(cfg: GenConfig, scene_id: int, split: str, out: Path, renderer: Any) -> SceneResult:
+    """Render one scene and write it (the local workers' unit of work)."""
+    res, files = render_scene(cfg, scene_id, split, renderer)
+    write_scene(out, res, files)
     return res
 
 
 _WORKER: dict[str, Any] = {}
 
 
-def _init_worker(cfg: GenConfig, out: str, lp_threads: int) -> None:
+def _die_with_parent() -> None:
+    """Ask Linux to end this worker when the driver dies (a killed run leaves no orphans)."""
+    if sys.platform.startswith("linux"):
+        import ctypes
+        import signal
+
+        PR_SET_PDEATHSIG = 1
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
+
+
+def _init_worker(cfg: GenConfig, out: str, lp_threads: int, child: bool = True) -> None:
+    if child:
+        _die_with_parent()
     os.environ["LP_NUM_THREADS"] = str(lp_threads)
     _WORKER["cfg"], _WORKER["out"] = cfg, Path(out)
     _WORKER["renderer"] = make_renderer(cfg)
@@ -159,7 +193,7 @@ def _work(job: tuple[int, str]) -> SceneResult:
 def run_local(cfg: GenConfig, out: Path, jobs: list[tuple[int, str]], workers: int) -> Iterator[SceneResult]:
     """Build scenes in this process (workers = 1) or a process pool, one renderer per process."""
     if workers <= 1 or len(jobs) <= 1:
-        _init_worker(cfg, str(out), os.cpu_count() or 1)
+        _init_worker(cfg, str(out), os.cpu_count() or 1, child=False)
         for job in jobs:
             yield _work(job)
         return

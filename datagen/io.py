@@ -19,8 +19,16 @@ import numpy as np
 TMP_PREFIX = ".tmp-"
 
 
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
 def _tmp_path(path: Path, suffix: str) -> Path:
     fd, name = tempfile.mkstemp(prefix=TMP_PREFIX + path.name + ".", suffix=suffix, dir=path.parent)
+    # mkstemp creates 0600 files; give the final file the permissions a plain open() would
+    os.fchmod(fd, 0o666 & ~_umask())
     os.close(fd)
     return Path(name)
 
@@ -39,17 +47,30 @@ def write_json_atomic(path: Path, data: Any, indent: int | None = None) -> None:
         tmp.unlink(missing_ok=True)
 
 
-def write_png_atomic(path: Path, image: np.ndarray, compression: int = 3) -> None:
-    """Write an RGB uint8 (H, W, 3) or a uint16 (H, W) image as PNG atomically."""
+def encode_png(image: np.ndarray, compression: int = 3) -> bytes:
+    """PNG bytes of an RGB uint8 (H, W, 3) or a uint16 / uint8 (H, W) image."""
+    img = cv2.cvtColor(image, cv2.COLOR_RGB2BGR) if image.ndim == 3 else image
+    ok, buf = cv2.imencode(".png", img, [cv2.IMWRITE_PNG_COMPRESSION, compression])
+    if not ok:
+        raise ValueError(f"cannot encode an image of shape {image.shape} and dtype {image.dtype} as PNG")
+    return buf.tobytes()
+
+
+def write_bytes_atomic(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` atomically."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = _tmp_path(path, ".png")
+    tmp = _tmp_path(path, path.suffix)
     try:
-        img = cv2.cvtColor(image, cv2.COLOR_RGB2BGR) if image.ndim == 3 else image
-        if not cv2.imwrite(str(tmp), img, [cv2.IMWRITE_PNG_COMPRESSION, compression]):
-            raise OSError(f"could not write {path}")
+        with open(tmp, "wb") as f:
+            f.write(data)
         os.replace(tmp, path)
     finally:
         tmp.unlink(missing_ok=True)
+
+
+def write_png_atomic(path: Path, image: np.ndarray, compression: int = 3) -> None:
+    """Write an RGB uint8 (H, W, 3) or a uint16 (H, W) image as PNG atomically."""
+    write_bytes_atomic(path, encode_png(image, compression))
 
 
 def remove_stale_temporaries(root: Path) -> int:

@@ -32,10 +32,11 @@ def amodal_mask(obj: ObjectSpec, view: View) -> np.ndarray:
     if np.any(pts[:, 2] <= 1e-3):
         return out.astype(bool)  # behind or at the camera: never labelled
     uv = project(pts, view.K)
-    # fillPoly works on pixel centres at integer coordinates, the same convention as K;
-    # 4 bits of sub-pixel precision avoid rounding each corner to a whole pixel
-    tris = np.round(uv[mesh.faces] * 16).astype(np.int32)
-    cv2.fillPoly(out, list(tris), 1, lineType=cv2.LINE_8, shift=4)
+    # OpenCV rasterises on pixel centres at integer coordinates, the same convention as K;
+    # 4 bits of sub-pixel precision avoid rounding each corner to a whole pixel.  One call per
+    # triangle: fillPoly on many overlapping polygons applies an even-odd rule and leaves holes.
+    for tri in np.round(uv[mesh.faces] * 16).astype(np.int32):
+        cv2.fillConvexPoly(out, tri, 1, lineType=cv2.LINE_8, shift=4)
     return out.astype(bool)
 
 

@@ -66,7 +66,9 @@ def backproject(uv: ArrayLike, depth: ArrayLike, K: ArrayLike) -> FloatArray:
     return np.stack([x * z, y * z, z], axis=-1)
 
 
-def depth_to_points(depth: ArrayLike, K: ArrayLike, mask: ArrayLike | None = None) -> tuple[FloatArray, NDArray[np.intp]]:
+def depth_to_points(
+    depth: ArrayLike, K: ArrayLike, mask: ArrayLike | None = None
+) -> tuple[FloatArray, NDArray[np.intp]]:
     """Back-project a depth image into camera-frame points.
 
     Parameters

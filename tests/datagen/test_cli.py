@@ -121,3 +121,14 @@ def test_a_folder_that_cannot_be_created_is_refused(capsys: pytest.CaptureFixtur
     assert code == 2
     assert "not writable" in err
     assert f.read_text() == "keep me"
+
+
+def test_show_writes_a_recording_that_rerun_reads(small_dataset: Path, tmp_path: Path) -> None:
+    from rerun.chunk import RrdReader
+
+    assert main(["show", str(small_dataset), "--n", "3", "--out", str(tmp_path / "s.png")]) == 0
+    summary = RrdReader(tmp_path / "s.rrd").stream().collect().summary()
+    for entity in ("/world/camera ", "/world/camera/image ", "/world/camera/image/labels ", "/world/points "):
+        assert entity in summary
+    assert "/world/objects/clamp_" in summary
+    assert "Pinhole:image_from_camera" in summary and "Points3D:positions" in summary
