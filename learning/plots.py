@@ -170,7 +170,7 @@ def record(
 
     Entities: ``base/demos/<name>`` (recorded, base frame), ``<frame>/demos/<name>``
     (skill frame, after DTW), ``<frame>/gmr``, ``<frame>/kmp`` and
-    ``<frame>/via/l=<l>`` with the new end point ``<frame>/via/end``.
+    ``<frame>/via/length_scale_<l>`` with the new end point ``<frame>/via/end``.
     """
     import rerun as rr
 
@@ -190,7 +190,7 @@ def record(
         rec.log(f"{frame}/kmp", rr.LineStrips3D([p_kmp], colors=[[255, 127, 14]], radii=0.002), static=True)
         _, end, adapted, _ = via_adaptations(learned)
         for ls, traj in zip(VIA_LENGTH_SCALES, adapted):
-            rec.log(f"{frame}/via/l={ls:g}", rr.LineStrips3D([traj]), static=True)
+            rec.log(f"{frame}/via/length_scale_{ls:g}", rr.LineStrips3D([traj]), static=True)
         rec.log(f"{frame}/via/end", rr.Points3D([end], radii=0.005), static=True)
         rec.flush()
         rec.disconnect()

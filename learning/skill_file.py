@@ -104,6 +104,8 @@ def load_skill(path: str | os.PathLike[str]) -> Skill:
     p = Path(path)
     if not p.is_file():
         raise ValueError(f"{p}: no such skill file")
+    if not zipfile.is_zipfile(p):
+        raise ValueError(f"{p}: not an .npz skill file (not a zip archive)")
     try:
         with np.load(p, allow_pickle=False) as npz:
             z = {k: npz[k] for k in npz.files}
