@@ -1,16 +1,19 @@
 """Benchmark of the dataset generator: labelled images per second and where the time goes.
 
-    .venv/bin/python bench/datagen.py [--scenes 8 --views 10 --workers 1,2]
+    .venv/bin/python bench/datagen.py [--scenes 8 --views 10 --workers 1,2 --runs sapien,pyrender,ray]
 
-For each worker count it renders a fresh 640x480 dataset into a temporary
-folder and prints the overall rate (with process start and the first-frame
-shader compilation), the steady rate (after every worker's first scene), and
-the share of worker time per stage (scene build, render, labels, writing).
+For each renderer (SAPIEN and pyrender, through the local process pool) and
+for Ray (a local Ray instance with SAPIEN actors), and each worker count, it
+renders a fresh 640x480 dataset into a temporary folder and prints the
+overall rate (with process start and the first-frame shader compilation), the
+steady rate (after every worker's first scene), and the share of worker time
+per stage (scene build, render, labels, writing).
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import tempfile
 import time
@@ -20,14 +23,15 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from datagen.config import GenConfig  # noqa: E402
-from datagen.generate import SceneResult, generate, run_local  # noqa: E402
+from datagen.generate import Executor, SceneResult, generate, run_local  # noqa: E402
+from datagen.scaleout import ray_executor  # noqa: E402
 
 
-def measure(cfg: GenConfig, workers: int) -> dict[str, float]:
+def measure(cfg: GenConfig, workers: int, executor: Executor = run_local) -> dict[str, float]:
     stamps: list[tuple[float, int]] = []
 
     def timed(cfg: GenConfig, out: Path, jobs: list, n: int) -> Iterator[SceneResult]:
-        for res in run_local(cfg, out, jobs, n):
+        for res in executor(cfg, out, jobs, n):
             stamps.append((time.perf_counter(), len(res.images)))
             yield res
 
@@ -56,16 +60,20 @@ def main() -> None:
     p.add_argument("--scenes", type=int, default=8)
     p.add_argument("--views", type=int, default=10)
     p.add_argument("--workers", default="1,2")
+    p.add_argument("--runs", default="sapien,pyrender,ray", help="which of sapien, pyrender, ray to measure")
     a = p.parse_args()
-    cfg = GenConfig(scenes=a.scenes, views=a.views, seed=123)
-    print(f"datagen benchmark: {a.scenes} scenes x {a.views} views at 640x480, renderer sapien (lavapipe on CPU)")
-    header = f"{'workers':>7} {'images':>6} {'labels':>6} {'wall s':>7} {'img/s':>6} {'steady img/s':>12}  stage shares"
-    print(header)
-    for w in (int(x) for x in a.workers.split(",")):
-        r = measure(cfg, w)
-        shares = "  ".join(f"{k[6:]} {r[k]:.0%}" for k in r if k.startswith("share_"))
-        counts = f"{w:>7} {r['images']:>6} {r['labels']:>6} {r['wall']:>7.1f}"
-        print(f"{counts} {r['rate']:>6.2f} {r['steady']:>12.2f}  {shares}")
+    print(f"datagen benchmark: {a.scenes} scenes x {a.views} views at 640x480 on {os.cpu_count()} cores")
+    print(f"{'run':>15} {'images':>6} {'labels':>6} {'wall s':>7} {'img/s':>6} {'steady img/s':>12}  stage shares")
+    for run in a.runs.split(","):
+        for w in (int(x) for x in a.workers.split(",")):
+            renderer = "sapien" if run == "ray" else run
+            cfg = GenConfig(scenes=a.scenes, views=a.views, seed=123, renderer=renderer)
+            executor = ray_executor("local") if run == "ray" else run_local
+            name = f"{'ray' if run == 'ray' else 'pool'}/{renderer}"
+            r = measure(cfg, w, executor)
+            shares = "  ".join(f"{k[6:]} {r[k]:.0%}" for k in r if k.startswith("share_"))
+            counts = f"{name + ' x' + str(w):>15} {r['images']:>6} {r['labels']:>6} {r['wall']:>7.1f}"
+            print(f"{counts} {r['rate']:>6.2f} {r['steady']:>12.2f}  {shares}", flush=True)
     print("target: >= 10 labelled images per second on 2 cores (steady, 2 workers)")
 
 
