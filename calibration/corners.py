@@ -40,7 +40,7 @@ IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp")
 class DetectorConfig:
     """How corners are searched for."""
 
-    detector: str = "auto"  # "auto" (classic, then SB), "classic" or "sb"
+    detector: str = "auto"  # "auto" (classic, then SB), "classic" or "sb" (exhaustive search)
     max_search_side: int = 1600  # longer images are searched at this size, then refined at full size
     subpix_window: int = 5  # half-size of cornerSubPix's search window at 640x480 (scaled with image size)
 
@@ -91,8 +91,9 @@ def to_gray(img: NDArray[np.uint8]) -> NDArray[np.uint8]:
     return np.asarray(cv2.cvtColor(img, cv2.COLOR_BGR2GRAY), dtype=np.uint8)
 
 
-def _find_sb(gray: NDArray[np.uint8], board: Chessboard) -> FloatArray | None:
-    flags = cv2.CALIB_CB_NORMALIZE_IMAGE | cv2.CALIB_CB_EXHAUSTIVE | cv2.CALIB_CB_ACCURACY
+def _find_sb(gray: NDArray[np.uint8], board: Chessboard, exhaustive: bool) -> FloatArray | None:
+    # EXHAUSTIVE finds more difficult boards but doubles the time spent on images without one
+    flags = cv2.CALIB_CB_NORMALIZE_IMAGE | cv2.CALIB_CB_ACCURACY | (cv2.CALIB_CB_EXHAUSTIVE if exhaustive else 0)
     found, corners = cv2.findChessboardCornersSB(gray, board.pattern_size, flags=flags)
     return np.asarray(corners, dtype=np.float64).reshape(-1, 2) if found else None
 
@@ -145,7 +146,7 @@ def detect_corners(
     if config.detector in ("auto", "classic"):
         corners = _find_classic(small, board)
     if corners is None and config.detector in ("auto", "sb"):
-        corners = _find_sb(small, board)
+        corners = _find_sb(small, board, exhaustive=config.detector == "sb")
     if corners is None:
         return None
     if scale != 1.0:

@@ -137,7 +137,7 @@ def calibrate_intrinsics(
     if not found:
         raise CalibrationError(
             f"the {board.cols}x{board.rows} board was found in none of the {len(detections)} images; "
-            "check --board: it counts INNER corners as COLSxROWS (a board of 10x7 squares is 9x6)"
+            "check --board: it must count the INNER corners, columns x rows (a board of 10x7 squares is 9x6)"
         )
     if len(found) < MIN_VIEWS:
         raise CalibrationError(

@@ -187,7 +187,7 @@ def run_handeye_images(
     if not found:
         raise CalibrationError(
             f"the {board.cols}x{board.rows} board was found in none of the {len(files)} images; "
-            "check --board: it counts INNER corners as COLSxROWS (a board of 10x7 squares is 9x6)"
+            "check --board: it must count the INNER corners, columns x rows (a board of 10x7 squares is 9x6)"
         )
     K, dist = cam["K"], cam["dist"]
     obj = board.object_points()
