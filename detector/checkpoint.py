@@ -1,0 +1,145 @@
+"""Checkpoint files: what they hold, atomic writing, and checked loading.
+
+A checkpoint is a ``torch.save`` dict of plain types and tensors (loadable with
+``weights_only=True``)::
+
+    format        "tidybot-detector/1"
+    model_config  ModelConfig as a dict: rebuilds the network
+    categories    [{"id", "name"}, ...] in class-index order: the class list the weights predict
+    imgsz         [width, height] the network was trained at
+    weights       state dict used for inference (the EMA weights)
+    post          PostprocessConfig as a dict
+    metrics       validation metrics of these weights ({} if none)
+    run           configs, data folder and arguments of the training run
+    state         (last.pt only) model, EMA, optimiser, epoch, iteration ...: what resume needs
+
+``best.pt`` holds everything but ``state`` (a few MB); ``last.pt`` holds all.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from detector.config import DetectorError, ModelConfig, PostprocessConfig, config_from_dict
+from detector.data import Category
+from detector.model import YoloNet
+
+FORMAT = "tidybot-detector/1"
+
+
+def atomic_write_bytes(path: Path, data: bytes) -> None:
+    """Write ``data`` to a temporary file beside ``path``, then rename it over ``path``."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def atomic_write_text(path: Path, text: str) -> None:
+    atomic_write_bytes(path, text.encode())
+
+
+def atomic_torch_save(path: Path, obj: Any) -> None:
+    """``torch.save`` to a temporary file beside ``path``, then rename: a kill never leaves half a file."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    try:
+        torch.save(obj, tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def make_checkpoint(
+    net: YoloNet,
+    weights: dict[str, torch.Tensor],
+    categories: tuple[Category, ...],
+    imgsz: tuple[int, int],
+    post: PostprocessConfig,
+    metrics: dict[str, Any] | None = None,
+    run: dict[str, Any] | None = None,
+) -> dict[str, Any]:
+    """The inference part of a checkpoint (see the module docstring)."""
+    return {
+        "format": FORMAT,
+        "model_config": asdict(net.config),
+        "categories": [{"id": c.id, "name": c.name} for c in categories],
+        "imgsz": list(imgsz),
+        "weights": {k: v.detach().cpu().clone() for k, v in weights.items()},
+        "post": asdict(post),
+        "metrics": metrics or {},
+        "run": run or {},
+    }
+
+
+def load_checkpoint(path: str | Path) -> dict[str, Any]:
+    """Read a checkpoint and check its format; ``DetectorError`` if it is not one of ours."""
+    path = Path(path)
+    if not path.is_file():
+        raise DetectorError(f"weights file {path} does not exist")
+    try:
+        ckpt = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:  # a foreign pickle, a truncated file, a text file ...
+        lines = [ln.strip() for ln in str(exc).splitlines()]
+        foreign = next((ln for ln in lines if "Unsupported global" in ln), "")
+        why = f"it pickles classes of another program: {foreign[:160]}" if foreign else f"{type(exc).__name__}"
+        raise DetectorError(f"{path} is not a readable {FORMAT} checkpoint ({why})") from None
+    if not isinstance(ckpt, dict) or ckpt.get("format") != FORMAT:
+        got = ckpt.get("format") if isinstance(ckpt, dict) else type(ckpt).__name__
+        raise DetectorError(f"{path} is not a {FORMAT} checkpoint (format: {got!r})")
+    for key in ("model_config", "categories", "imgsz", "weights", "post"):
+        if key not in ckpt:
+            raise DetectorError(f"{path}: checkpoint lacks {key!r}")
+    return ckpt
+
+
+def categories_of(ckpt: dict[str, Any]) -> tuple[Category, ...]:
+    return tuple(Category(int(c["id"]), str(c["name"])) for c in ckpt["categories"])
+
+
+def check_state_dict(net: torch.nn.Module, weights: dict[str, torch.Tensor], source: str) -> None:
+    """Raise ``DetectorError`` naming the first tensors whose names or shapes differ from ``net``'s."""
+    expected = {k: tuple(v.shape) for k, v in net.state_dict().items()}
+    got = {k: tuple(v.shape) for k, v in weights.items()}
+    missing = sorted(set(expected) - set(got))
+    extra = sorted(set(got) - set(expected))
+    shapes = [k for k in expected if k in got and expected[k] != got[k]]
+    if missing or extra or shapes:
+        parts = []
+        if shapes:
+            k = shapes[0]
+            parts.append(f"{len(shapes)} tensors differ in shape (first {k}: {got[k]} vs {expected[k]})")
+        if missing:
+            parts.append(f"{len(missing)} tensors missing (first {missing[0]})")
+        if extra:
+            parts.append(f"{len(extra)} unexpected tensors (first {extra[0]})")
+        raise DetectorError(f"{source}: weights do not fit the architecture they declare: {'; '.join(parts)}")
+
+
+def net_from_checkpoint(ckpt: dict[str, Any], source: str) -> YoloNet:
+    """Rebuild the network the checkpoint declares and load its weights, checking both."""
+    config = config_from_dict(ModelConfig, ckpt["model_config"])
+    categories = categories_of(ckpt)
+    net = YoloNet(config, len(categories))
+    check_state_dict(net, ckpt["weights"], source)
+    net.load_state_dict(ckpt["weights"])
+    return net
+
+
+def post_of(ckpt: dict[str, Any]) -> PostprocessConfig:
+    return config_from_dict(PostprocessConfig, ckpt["post"])  # type: ignore[no-any-return]

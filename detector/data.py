@@ -1,0 +1,385 @@
+"""Reading the COCO data set of datagen (issue 2's output contract) and turning it into batches.
+
+Contract read here::
+
+    DIR/images/<split>/<image_id:06d>.png     RGB (greyscale, RGBA and 16-bit files are converted)
+    DIR/annotations/<split>.json              COCO: images[] (id, file_name relative to DIR, width,
+                                              height), annotations[] (image_id, category_id, bbox
+                                              [x, y, w, h] px, iscrowd), categories[] (id, name)
+
+Depth and poses are not used.  Category ids come from the file: class index
+``k`` (0 .. C-1) is the k-th category in increasing id order.
+
+Bad input.  Structural faults of the annotation file (missing keys, an
+annotation pointing at an unlisted image or category, duplicate ids) raise
+``DetectorError`` before any work starts.  Image files that are missing are
+left out with a warning and counted; files that cannot be decoded or whose size
+differs from the annotation's are skipped when read, with a warning, and
+counted by the caller (training goes on).  Crowd annotations and boxes
+smaller than 1 px are ignored for training (COCO evaluation handles them
+itself).  Images without objects are kept: they teach the background.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+import torch
+from numpy.typing import NDArray
+from torch import Tensor
+
+from detector import augment
+from detector.config import AugmentConfig, DetectorError
+
+log = logging.getLogger("detector")
+
+
+@dataclass(frozen=True)
+class Category:
+    id: int
+    name: str
+
+
+@dataclass(frozen=True)
+class ImageRecord:
+    """One image of a split and its objects."""
+
+    image_id: int
+    path: Path
+    width: int
+    height: int
+    boxes: NDArray[np.float32] = field(repr=False)  # (n, 4) xyxy, source pixels
+    labels: NDArray[np.int64] = field(repr=False)  # (n,) class index 0 .. C-1
+
+
+@dataclass
+class Split:
+    """A split's categories and usable images, and what was left out."""
+
+    name: str
+    ann_path: Path
+    categories: tuple[Category, ...]
+    records: list[ImageRecord]
+    missing: list[str] = field(default_factory=list)  # image files that do not exist
+    ignored_boxes: int = 0  # crowd or degenerate boxes not used for training
+
+    @property
+    def category_ids(self) -> list[int]:
+        return [c.id for c in self.categories]
+
+
+def split_path(root: Path, split: str) -> Path:
+    return root / "annotations" / f"{split}.json"
+
+
+def load_split(root: str | Path, split: str) -> Split:
+    """Read and check ``root/annotations/<split>.json``; raises ``DetectorError`` naming the fault."""
+    root = Path(root)
+    if not root.is_dir():
+        raise DetectorError(f"data folder {root} does not exist (expected the output of python -m datagen)")
+    path = split_path(root, split)
+    if not path.is_file():
+        have = sorted(p.stem for p in (root / "annotations").glob("*.json"))
+        raise DetectorError(f"no split {split!r} in {root}: {path} does not exist (splits found: {have or 'none'})")
+    try:
+        coco = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise DetectorError(f"{path}: not a readable JSON file ({exc})") from None
+    return parse_coco(coco, root, split, path)
+
+
+def _require(obj: Any, keys: tuple[str, ...], what: str, path: Path) -> None:
+    if not isinstance(obj, dict) or any(k not in obj for k in keys):
+        got = sorted(obj) if isinstance(obj, dict) else type(obj).__name__
+        raise DetectorError(f"{path}: {what} must have keys {list(keys)}, got {got}")
+
+
+def parse_categories(coco: dict[str, Any], path: Path) -> tuple[Category, ...]:
+    """Categories sorted by id; class index k is the k-th."""
+    cats = coco.get("categories")
+    if not isinstance(cats, list) or not cats:
+        raise DetectorError(f"{path}: expected a non-empty 'categories' list")
+    for c in cats:
+        _require(c, ("id", "name"), "each category", path)
+    out = tuple(sorted((Category(int(c["id"]), str(c["name"])) for c in cats), key=lambda c: c.id))
+    if len({c.id for c in out}) != len(out):
+        raise DetectorError(f"{path}: duplicate category ids {[c.id for c in out]}")
+    return out
+
+
+def parse_coco(coco: Any, root: Path, split: str, path: Path) -> Split:
+    """Check a loaded COCO dict and build the split's records (files are only checked for existence)."""
+    _require(coco, ("images", "annotations", "categories"), "the annotation file", path)
+    categories = parse_categories(coco, path)
+    cat_index = {c.id: k for k, c in enumerate(categories)}
+    images: dict[int, dict[str, Any]] = {}
+    for im in coco["images"]:
+        _require(im, ("id", "file_name", "width", "height"), "each image", path)
+        if int(im["id"]) in images:
+            raise DetectorError(f"{path}: image id {im['id']} is listed twice")
+        if int(im["width"]) <= 0 or int(im["height"]) <= 0:
+            raise DetectorError(f"{path}: image {im['id']} has size {im['width']}x{im['height']}")
+        images[int(im["id"])] = im
+    per_image: dict[int, tuple[list[list[float]], list[int]]] = {i: ([], []) for i in images}
+    ignored = 0
+    seen_ann: set[int] = set()
+    for ann in coco["annotations"]:
+        _require(ann, ("id", "image_id", "category_id", "bbox"), "each annotation", path)
+        if int(ann["id"]) in seen_ann:
+            raise DetectorError(f"{path}: annotation id {ann['id']} is listed twice")
+        seen_ann.add(int(ann["id"]))
+        if int(ann["image_id"]) not in images:
+            raise DetectorError(
+                f"{path}: annotation {ann['id']} refers to image {ann['image_id']}, which the file does not list"
+                " (annotations and images do not match)"
+            )
+        if int(ann["category_id"]) not in cat_index:
+            raise DetectorError(
+                f"{path}: annotation {ann['id']} has category_id {ann['category_id']}, "
+                f"expected one of {sorted(cat_index)}"
+            )
+        bbox = ann["bbox"]
+        if not (isinstance(bbox, list) and len(bbox) == 4 and all(isinstance(v, int | float) for v in bbox)):
+            raise DetectorError(f"{path}: annotation {ann['id']}: bbox must be [x, y, w, h], got {bbox!r}")
+        im = images[int(ann["image_id"])]
+        x, y, w, h = (float(v) for v in bbox)
+        x1, y1 = max(x, 0.0), max(y, 0.0)
+        x2, y2 = min(x + w, float(im["width"])), min(y + h, float(im["height"]))
+        if ann.get("iscrowd", 0) or x2 - x1 < 1.0 or y2 - y1 < 1.0:
+            ignored += 1
+            continue
+        boxes, labels = per_image[int(ann["image_id"])]
+        boxes.append([x1, y1, x2, y2])
+        labels.append(cat_index[int(ann["category_id"])])
+    records, missing = [], []
+    for image_id, im in sorted(images.items()):
+        file = Path(im["file_name"])
+        file = file if file.is_absolute() else root / file
+        if not file.is_file():
+            missing.append(str(file))
+            continue
+        boxes, labels = per_image[image_id]
+        records.append(
+            ImageRecord(
+                image_id,
+                file,
+                int(im["width"]),
+                int(im["height"]),
+                np.asarray(boxes, dtype=np.float32).reshape(-1, 4),
+                np.asarray(labels, dtype=np.int64),
+            )
+        )
+    if missing:
+        log.warning(
+            "%s: %d of %d image files are missing, left out (first: %s)", path, len(missing), len(images), missing[0]
+        )
+    if images and not records:
+        raise DetectorError(f"{path}: none of the {len(images)} image files exist (first expected: {missing[0]})")
+    return Split(split, path, categories, records, missing, ignored)
+
+
+def check_same_categories(a: tuple[Category, ...], b: tuple[Category, ...], what_a: str, what_b: str) -> None:
+    """Raise ``DetectorError`` unless both category lists have the same ids and names."""
+    if tuple(a) != tuple(b):
+        fmt = ", ".join
+        raise DetectorError(
+            f"category mismatch: {what_a} has [{fmt(f'{c.id}:{c.name}' for c in a)}], "
+            f"{what_b} has [{fmt(f'{c.id}:{c.name}' for c in b)}]"
+        )
+
+
+def read_image(path: Path) -> NDArray[np.uint8] | None:
+    """RGB uint8 (H, W, 3) from an image file, or None if it cannot be read or decoded."""
+    try:
+        data = np.fromfile(path, dtype=np.uint8)
+    except OSError:
+        return None
+    if data.size == 0:
+        return None
+    # IMREAD_COLOR: greyscale becomes 3 channels, alpha is dropped, 16-bit is scaled to 8-bit
+    bgr = cv2.imdecode(data, cv2.IMREAD_COLOR)
+    if bgr is None:
+        return None
+    return np.asarray(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), dtype=np.uint8)
+
+
+def check_image(image: Any) -> NDArray[np.uint8]:
+    """Accept (H, W), (H, W, 1), (H, W, 3) or (H, W, 4) images, uint8, uint16 or float in [0, 1]; return RGB uint8."""
+    if not isinstance(image, np.ndarray):
+        raise DetectorError(f"expected an image as a numpy array, got {type(image).__name__}")
+    if image.ndim == 2:
+        image = image[..., None]
+    if image.ndim != 3 or image.shape[2] not in (1, 3, 4) or min(image.shape[:2]) < 1:
+        raise DetectorError(f"expected an image of shape (H, W), (H, W, 1), (H, W, 3) or (H, W, 4), got {image.shape}")
+    if image.dtype == np.uint16:
+        image = (image >> 8).astype(np.uint8)
+    elif np.issubdtype(image.dtype, np.floating):
+        if not np.all(np.isfinite(image)) or image.min() < 0.0 or image.max() > 1.0:
+            raise DetectorError("expected float image values in [0, 1]")
+        image = np.round(image * 255.0).astype(np.uint8)
+    elif image.dtype != np.uint8:
+        raise DetectorError(f"expected a uint8, uint16 or float image, got dtype {image.dtype}")
+    if image.shape[2] == 1:
+        image = np.repeat(image, 3, axis=2)
+    return np.ascontiguousarray(image[..., :3])
+
+
+def load_record_image(rec: ImageRecord) -> tuple[NDArray[np.uint8] | None, str]:
+    """The record's image, or None and why it is unusable ("unreadable" or "size ...")."""
+    img = read_image(rec.path)
+    if img is None:
+        return None, "unreadable or corrupt"
+    if img.shape[:2] != (rec.height, rec.width):
+        return None, f"size {img.shape[1]}x{img.shape[0]} differs from the annotation's {rec.width}x{rec.height}"
+    return img, ""
+
+
+class TrainDataset(torch.utils.data.Dataset):
+    """Augmented training samples.
+
+    A sample's randomness comes from ``(seed, epoch, index)`` only, so a run
+    gives the same batches whatever the number of loader workers, and a
+    resumed run the same batches as an uninterrupted one.  Call
+    :meth:`set_epoch` before iterating over an epoch.
+
+    Each item is a dict: ``image`` uint8 (H, W, 3) RGB at the input size,
+    ``boxes`` float32 (n, 4) xyxy input pixels, ``labels`` int64 (n,),
+    ``file`` (str); or ``image`` None and ``error`` (str) if unreadable.
+    """
+
+    def __init__(self, split: Split, imgsz: tuple[int, int], config: AugmentConfig, seed: int) -> None:
+        self.records = split.records
+        self.imgsz = imgsz
+        self.config = config
+        self.seed = seed
+        self.epoch = 0
+        self.mosaic = config.mosaic > 0
+
+    def set_epoch(self, epoch: int, mosaic: bool) -> None:
+        self.epoch = epoch
+        self.mosaic = mosaic and self.config.mosaic > 0
+
+    def __len__(self) -> int:
+        return len(self.records)
+
+    def _fitted(self, index: int) -> tuple[NDArray[np.uint8] | None, NDArray[np.float32], NDArray[np.int64], str]:
+        rec = self.records[index]
+        img, why = load_record_image(rec)
+        if img is None:
+            return None, rec.boxes, rec.labels, why
+        img, r = augment.resize_keep_aspect(img, self.imgsz)
+        return img, rec.boxes * np.float32(r), rec.labels, ""
+
+    def __getitem__(self, index: int) -> dict[str, Any]:
+        cfg, (w, h) = self.config, self.imgsz
+        rng = np.random.default_rng((self.seed, self.epoch, index))
+        img, boxes, labels, why = self._fitted(index)
+        file = str(self.records[index].path)
+        if img is None:
+            return {"image": None, "error": why, "file": file}
+        if self.mosaic and rng.random() < cfg.mosaic:
+            imgs, bxs, lbs = [img], [boxes], [labels]
+            for other in rng.integers(0, len(self.records), 3):
+                o_img, o_boxes, o_labels, _ = self._fitted(int(other))
+                if o_img is None:  # an unreadable partner leaves its quadrant grey
+                    o_img, o_boxes, o_labels = np.full((h, w, 3), augment.PAD_VALUE, np.uint8), boxes[:0], labels[:0]
+                imgs.append(o_img)
+                bxs.append(o_boxes)
+                lbs.append(o_labels)
+            order = rng.permutation(4)  # the primary image lands in a random quadrant
+            centre = (rng.uniform(0.5 * w, 1.5 * w), rng.uniform(0.5 * h, 1.5 * h))
+            canvas, boxes, src = augment.mosaic_canvas(
+                [imgs[k] for k in order], [bxs[k] for k in order], centre, (w, h)
+            )
+            labels = np.concatenate([lbs[k] for k in order])
+        else:
+            canvas, r, px, py = augment.letterbox(img, (w, h))
+            boxes = boxes + np.array([px, py, px, py], dtype=np.float32)
+            centre = (w / 2, h / 2)
+        zoom = rng.uniform(1 - cfg.scale, 1 + cfg.scale)
+        shift = (rng.uniform(-cfg.translate, cfg.translate) * w, rng.uniform(-cfg.translate, cfg.translate) * h)
+        out, boxes = augment.zoom_shift(canvas, boxes, centre, (w, h), zoom, shift)
+        boxes, keep = augment.clip_and_filter(boxes, (w, h), cfg.min_box_px, cfg.min_box_kept)
+        labels = labels[keep]
+        if rng.random() < cfg.fliplr:
+            out, boxes = augment.flip_lr(out, boxes)
+        if rng.random() < cfg.flipud:
+            out, boxes = augment.flip_ud(out, boxes)
+        if cfg.hsv_h or cfg.hsv_s or cfg.hsv_v:
+            out = augment.hsv_jitter(out, (cfg.hsv_h, cfg.hsv_s, cfg.hsv_v), rng)
+        return {"image": out, "boxes": boxes, "labels": labels, "file": file}
+
+
+class EvalDataset(torch.utils.data.Dataset):
+    """Letterboxed images with what is needed to map detections back.
+
+    Items: ``image`` uint8 (H, W, 3) at the input size (or None and ``error``),
+    ``image_id``, ``file``, ``scale`` r, ``pad`` (pad_x, pad_y), ``size`` (width, height) of the source.
+    """
+
+    def __init__(self, records: list[ImageRecord], imgsz: tuple[int, int]) -> None:
+        self.records = records
+        self.imgsz = imgsz
+
+    def __len__(self) -> int:
+        return len(self.records)
+
+    def __getitem__(self, index: int) -> dict[str, Any]:
+        rec = self.records[index]
+        img, why = load_record_image(rec)
+        if img is None:
+            return {"image": None, "error": why, "file": str(rec.path), "image_id": rec.image_id}
+        out, r, px, py = augment.letterbox(img, self.imgsz)
+        return {
+            "image": out,
+            "image_id": rec.image_id,
+            "file": str(rec.path),
+            "scale": r,
+            "pad": (px, py),
+            "size": (rec.width, rec.height),
+        }
+
+
+def collate(items: list[dict[str, Any]]) -> dict[str, Any]:
+    """Stack usable items into a batch; unreadable ones go to ``skipped`` as (file, why).
+
+    Returns ``images`` uint8 (B, 3, H, W) (channels-last memory), ``targets``
+    (``boxes`` (B, M, 4), ``labels`` (B, M), ``mask`` (B, M), padded to the
+    largest M) when items have boxes, ``meta`` (the other keys per item) and ``skipped``.
+    """
+    good = [it for it in items if it["image"] is not None]
+    batch: dict[str, Any] = {"skipped": [(it["file"], it["error"]) for it in items if it["image"] is None]}
+    if not good:
+        batch["images"] = None
+        return batch
+    # (B, H, W, 3) -> (B, 3, H, W) view: channels-last strides, what oneDNN convolutions prefer
+    batch["images"] = torch.from_numpy(np.stack([it["image"] for it in good])).permute(0, 3, 1, 2)
+    if "boxes" in good[0]:
+        m = max(len(it["boxes"]) for it in good)
+        boxes = torch.zeros(len(good), m, 4)
+        labels = torch.zeros(len(good), m, dtype=torch.int64)
+        mask = torch.zeros(len(good), m, dtype=torch.bool)
+        for i, it in enumerate(good):
+            n = len(it["boxes"])
+            boxes[i, :n] = torch.from_numpy(it["boxes"])
+            labels[i, :n] = torch.from_numpy(it["labels"])
+            mask[i, :n] = True
+        batch["targets"] = {"boxes": boxes, "labels": labels, "mask": mask}
+    batch["meta"] = [{k: v for k, v in it.items() if k not in ("image", "boxes", "labels")} for it in good]
+    return batch
+
+
+def targets_to(targets: dict[str, Tensor], device: torch.device) -> dict[str, Tensor]:
+    return {k: v.to(device, non_blocking=True) for k, v in targets.items()}
+
+
+def worker_init(worker_id: int) -> None:
+    """Loader workers: one thread each for OpenCV and torch (the main process owns the cores)."""
+    cv2.setNumThreads(1)
+    torch.set_num_threads(1)

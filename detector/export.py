@@ -1,0 +1,113 @@
+"""ONNX export of the decoded network, checked against PyTorch with onnxruntime.
+
+The exported graph is :class:`detector.model.DecodedNet` at a fixed input size
+(the checkpoint's training size unless asked otherwise), batch dynamic:
+
+    input   images  float32 (B, 3, H, W), RGB in [0, 1], letterboxed (grey 114 borders)
+    output  boxes   float32 (B, N, 4) xyxy in units of the input size: (x1 / W, y1 / H, x2 / W, y2 / H)
+            scores  float32 (B, N, C) class probabilities, class k = k-th category by id
+
+Boxes are normalised so that the parity check measures the network, not
+float32 rounding: at x ~ 600 px one float32 step is 6e-5 px, so pixel outputs
+of two correct runtimes can differ by more than 1e-4 in the last bits.
+
+NMS is left to the caller (``torchvision.ops.batched_nms`` or any other).
+The class list, input size and thresholds go into the model's metadata
+(``categories``, ``imgsz``, ``post``).  The file is only written if
+onnxruntime's outputs match PyTorch's within ``atol`` on a drawn scene and on
+uniform noise.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import warnings
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import onnx
+import onnxruntime as ort
+import torch
+
+from detector.augment import letterbox
+from detector.checkpoint import atomic_write_bytes, categories_of, load_checkpoint, net_from_checkpoint
+from detector.config import DetectorError
+from detector.model import DecodedNet, check_input_size, fuse_batchnorm
+from detector.toyset import draw_scene
+
+
+def onnx_session(model: bytes | str, threads: int = 0) -> ort.InferenceSession:
+    """A CPU onnxruntime session; ``threads`` > 0 fixes the intra-op thread count."""
+    so = ort.SessionOptions()
+    if threads > 0:
+        so.intra_op_num_threads = threads
+        so.inter_op_num_threads = 1
+    return ort.InferenceSession(model, so, providers=["CPUExecutionProvider"])
+
+
+def parity_inputs(imgsz: tuple[int, int], seed: int = 0) -> np.ndarray:
+    """Two check inputs (2, 3, H, W) in [0, 1]: a letterboxed drawn scene and uniform noise."""
+    rng = np.random.default_rng(seed)
+    scene, _ = draw_scene(rng, 640, 480, (3, 6))
+    canvas, _, _, _ = letterbox(scene, imgsz)
+    noise = rng.uniform(0, 1, (imgsz[1], imgsz[0], 3))
+    return np.stack([canvas / 255.0, noise]).transpose(0, 3, 1, 2).astype(np.float32)
+
+
+def export_onnx(
+    weights: str | Path, out: str | Path, imgsz: tuple[int, int] | None = None, opset: int = 17, atol: float = 1e-4
+) -> dict[str, Any]:
+    """Export ``weights`` to ``out`` (atomic); returns the parity report (max abs differences, sizes)."""
+    ckpt = load_checkpoint(weights)
+    net = fuse_batchnorm(net_from_checkpoint(ckpt, str(weights)).eval())
+    w, h = imgsz or tuple(int(v) for v in ckpt["imgsz"])
+    check_input_size(w, h)
+    graph = DecodedNet(net, h, w, normalized=True).eval()
+    x = torch.from_numpy(parity_inputs((w, h)))
+    buf = io.BytesIO()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the TorchScript exporter announces its deprecation
+        torch.onnx.export(
+            graph,
+            (x[:1],),
+            buf,  # type: ignore[arg-type]
+            dynamo=False,
+            opset_version=opset,
+            input_names=["images"],
+            output_names=["boxes", "scores"],
+            dynamic_axes={"images": {0: "batch"}, "boxes": {0: "batch"}, "scores": {0: "batch"}},
+        )
+    model = onnx.load_from_string(buf.getvalue())
+    meta = {
+        "format": ckpt["format"],
+        "categories": json.dumps([{"id": c.id, "name": c.name} for c in categories_of(ckpt)]),
+        "imgsz": json.dumps([w, h]),
+        "post": json.dumps(ckpt["post"]),
+        "strides": json.dumps(list(net.strides)),
+    }
+    for key, value in meta.items():
+        entry = model.metadata_props.add()
+        entry.key, entry.value = key, value
+    onnx.checker.check_model(model)
+    data = model.SerializeToString()
+    with torch.inference_mode():
+        ref_boxes, ref_scores = graph(x)
+    got_boxes, got_scores = onnx_session(data).run(None, {"images": x.numpy()})
+    report = {
+        "max_abs_diff_boxes": float(np.abs(got_boxes - ref_boxes.numpy()).max()),
+        "max_abs_diff_boxes_px": float((np.abs(got_boxes - ref_boxes.numpy()) * [w, h, w, h]).max()),
+        "max_abs_diff_scores": float(np.abs(got_scores - ref_scores.numpy()).max()),
+        "imgsz": [w, h],
+        "anchors": int(ref_boxes.shape[1]),
+        "opset": opset,
+        "bytes": len(data),
+    }
+    worst = max(
+        float(np.abs(got_boxes - ref_boxes.numpy()).max()), float(np.abs(got_scores - ref_scores.numpy()).max())
+    )
+    if not worst <= atol:
+        raise DetectorError(f"ONNX export failed its check: onnxruntime differs from PyTorch by {worst:.3g} > {atol}")
+    atomic_write_bytes(Path(out), data)
+    return report

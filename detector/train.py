@@ -1,0 +1,570 @@
+"""The training loop: AdamW, warm-up + cosine learning rate, EMA, validation, checkpoints, resume, DDP.
+
+Reproducibility.  The model is initialised from ``seed``; the sample order of
+epoch ``e`` is a permutation drawn from ``(seed, e)`` and each sample's
+augmentation from ``(seed, e, index)``.  Nothing else is random, so the same
+seed gives the same weights on the same machine and thread count, whatever
+``--workers``; and since checkpoints hold the iteration within the epoch,
+``--resume`` continues a killed run exactly where its last checkpoint left it.
+
+Checkpoints: ``last.pt`` after every epoch, every ``save_every_iters``
+iterations, and on SIGINT / SIGTERM; ``best.pt`` (EMA weights, highest
+validation AP) when the AP improves.  ``metrics.csv`` and ``curves.png`` are
+rewritten after each epoch.  All files are written atomically.
+
+Distributed.  Under ``torchrun`` (``WORLD_SIZE`` > 1) each process takes its
+slice of every global batch (``batch / world_size`` images), gradients are
+averaged by DistributedDataParallel, and rank 0 alone validates and writes files.
+"""
+
+from __future__ import annotations
+
+import copy
+import csv
+import hashlib
+import io
+import json
+import logging
+import math
+import os
+import platform
+import signal
+import sys
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+import torch.distributed as dist
+from torch import nn
+from tqdm import tqdm
+
+from detector.checkpoint import (
+    atomic_torch_save,
+    atomic_write_bytes,
+    atomic_write_text,
+    load_checkpoint,
+    make_checkpoint,
+)
+from detector.config import (
+    SECTIONS,
+    AugmentConfig,
+    DetectorError,
+    LossConfig,
+    ModelConfig,
+    PostprocessConfig,
+    TrainConfig,
+    config_from_dict,
+)
+from detector.data import TrainDataset, check_same_categories, collate, load_split, targets_to, worker_init
+from detector.evaluate import evaluate_split
+from detector.inference import Detector
+from detector.loss import DetectionLoss
+from detector.model import YoloNet, check_input_size, count_parameters
+
+log = logging.getLogger("detector")
+
+# settings that --resume may change: they do not change the weights a run produces
+RESUME_FREE = {"train": {"workers", "threads", "stop_after_iters", "save_every_iters"}}
+
+CSV_FIELDS = (
+    "epoch",
+    "iters",
+    "lr",
+    "loss",
+    "box",
+    "cls",
+    "dfl",
+    "AP",
+    "AP50",
+    "AP75",
+    "AP_small",
+    "AR100",
+    "train_s",
+    "images_per_s",
+    "skipped_images",
+)
+
+
+@dataclass(frozen=True)
+class Configs:
+    """All sections of one run."""
+
+    model: ModelConfig = field(default_factory=ModelConfig)
+    augment: AugmentConfig = field(default_factory=AugmentConfig)
+    loss: LossConfig = field(default_factory=LossConfig)
+    train: TrainConfig = field(default_factory=TrainConfig)
+    post: PostprocessConfig = field(default_factory=PostprocessConfig)
+
+    def as_dict(self) -> dict[str, dict[str, Any]]:
+        return {name: asdict(getattr(self, name)) for name in SECTIONS}
+
+    @classmethod
+    def from_dict(cls, data: dict[str, dict[str, Any]]) -> Configs:
+        return cls(**{name: config_from_dict(kind, data[name]) for name, kind in SECTIONS.items()})
+
+
+class ModelEma:
+    """Exponential moving average of weights: ``e = d e + (1 - d) w`` with ``d = decay (1 - exp(-n / tau))``.
+
+    The ramp makes early averages short, so the EMA tracks a fast-changing
+    model at first and smooths it later; buffers (BN statistics) are averaged too.
+    """
+
+    def __init__(self, model: YoloNet, decay: float, tau: float) -> None:
+        self.module = copy.deepcopy(model).eval()
+        for p in self.module.parameters():
+            p.requires_grad_(False)
+        self.decay, self.tau, self.updates = decay, tau, 0
+
+    @torch.no_grad()
+    def update(self, model: nn.Module) -> None:
+        self.updates += 1
+        d = self.decay * (1.0 - math.exp(-self.updates / self.tau))
+        msd = model.state_dict()
+        for k, v in self.module.state_dict().items():
+            if v.dtype.is_floating_point:
+                v.mul_(d).add_(msd[k].detach(), alpha=1.0 - d)
+            else:
+                v.copy_(msd[k])
+
+
+def learning_rate(step: int, total: int, warmup: int, lr: float, lr_final: float) -> float:
+    """Linear warm-up to ``lr`` over ``warmup`` steps, then cosine to ``lr * lr_final`` at ``total``.
+
+    ``lr(t) = lr * min(1, (t + 1) / warmup) * (f + (1 - f) (1 + cos(pi t / total)) / 2)``.
+    """
+    warm = min(1.0, (step + 1) / max(warmup, 1))
+    cos = lr_final + (1.0 - lr_final) * 0.5 * (1.0 + math.cos(math.pi * step / max(total, 1)))
+    return lr * warm * cos
+
+
+def warmup_iters(cfg: TrainConfig, iters_per_epoch: int) -> int:
+    """``warmup_epochs`` of iterations, at least ``warmup_min_iters``, at most a quarter of the run."""
+    total = cfg.epochs * iters_per_epoch
+    return max(1, min(max(round(cfg.warmup_epochs * iters_per_epoch), cfg.warmup_min_iters), total // 4))
+
+
+def epoch_order(n: int, seed: int, epoch: int) -> np.ndarray:
+    """The shuffled sample order of an epoch, a function of (seed, epoch) only."""
+    return np.random.default_rng((seed, 7919, epoch)).permutation(n)
+
+
+def param_groups(model: nn.Module, weight_decay: float) -> list[dict[str, Any]]:
+    """Weight decay on convolution kernels only; none on batch-norm scales and biases."""
+    decay: list[nn.Parameter] = []
+    no_decay: list[nn.Parameter] = []
+    for p in model.parameters():
+        (decay if p.ndim > 1 else no_decay).append(p)
+    return [{"params": decay, "weight_decay": weight_decay}, {"params": no_decay, "weight_decay": 0.0}]
+
+
+def file_sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+@dataclass
+class Dist:
+    rank: int = 0
+    world: int = 1
+    local_rank: int = 0
+
+    @property
+    def main(self) -> bool:
+        return self.rank == 0
+
+
+def init_distributed(device: str | None) -> tuple[Dist, torch.device]:
+    """Process group from torchrun's environment (NCCL on CUDA, Gloo on CPU) and this process's device."""
+    world = int(os.environ.get("WORLD_SIZE", "1"))
+    d = Dist(int(os.environ.get("RANK", "0")), world, int(os.environ.get("LOCAL_RANK", "0")))
+    cuda = torch.cuda.is_available() and (device is None or device.startswith("cuda"))
+    if device is not None and device.startswith("cuda") and not torch.cuda.is_available():
+        raise DetectorError(f"--device {device}: CUDA is not available on this machine")
+    if world > 1 and not dist.is_initialized():
+        dist.init_process_group("nccl" if cuda else "gloo")
+    if cuda:
+        dev = torch.device("cuda", d.local_rank) if world > 1 else torch.device(device or "cuda")
+        torch.cuda.set_device(dev)
+    else:
+        dev = torch.device("cpu")
+    return d, dev
+
+
+def check_run_folder(out: Path, resume: bool, overwrite: bool) -> None:
+    """Refuse to clobber a run (unless ``overwrite``) or to resume nothing."""
+    last = out / "last.pt"
+    if resume:
+        if not last.is_file():
+            raise DetectorError(f"nothing to resume: {last} does not exist")
+        return
+    existing = [p.name for p in (last, out / "best.pt", out / "metrics.csv") if p.exists()]
+    if existing and not overwrite:
+        raise DetectorError(
+            f"{out} already holds a training run ({', '.join(existing)}); pass --resume to continue it "
+            "or --overwrite to start again"
+        )
+    if out.exists() and not out.is_dir():
+        raise DetectorError(f"--out {out} exists and is not a folder")
+
+
+def resume_configs(saved: Configs, explicit: dict[str, dict[str, Any]], out: Path) -> Configs:
+    """The saved configs, with those explicitly given settings applied that --resume may change.
+
+    Any other explicit setting that differs from the saved one is an error: a
+    resumed run must produce the weights the uninterrupted run would have.
+    """
+    sections = {s: asdict(getattr(saved, s)) for s in SECTIONS}
+    for section, values in explicit.items():
+        for name, value in values.items():
+            old = getattr(getattr(saved, section), name)
+            if name in RESUME_FREE.get(section, set()):
+                sections[section][name] = value
+            elif old != value:
+                raise DetectorError(
+                    f"--resume continues {out} with its saved settings: {section}.{name} = {value!r} "
+                    f"differs from the saved {old!r} (start a new run with --overwrite to change it)"
+                )
+    return Configs.from_dict(sections)
+
+
+def write_metrics_csv(path: Path, history: list[dict[str, Any]]) -> None:
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=CSV_FIELDS, extrasaction="ignore")
+    writer.writeheader()
+    for row in history:
+        writer.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in row.items()})
+    atomic_write_text(path, buf.getvalue())
+
+
+def plot_curves(path: Path, history: list[dict[str, Any]]) -> None:
+    """PNG: training losses (left) and validation AP / AP50 (right) per epoch."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    epochs = [r["epoch"] for r in history]
+    fig, (ax_l, ax_m) = plt.subplots(1, 2, figsize=(11, 4))
+    for key in ("loss", "box", "cls", "dfl"):
+        ax_l.plot(epochs, [r[key] for r in history], label=key, marker="." if len(epochs) < 30 else None)
+    ax_l.set_xlabel("epoch")
+    ax_l.set_ylabel("training loss (weighted total and unweighted parts)")
+    ax_l.legend()
+    val = [r for r in history if r.get("AP", "") != ""]
+    for key in ("AP", "AP50", "AP_small"):
+        ax_m.plot([r["epoch"] for r in val], [r[key] for r in val], label=key, marker=".")
+    ax_m.set_xlabel("epoch")
+    ax_m.set_ylabel("validation (pycocotools)")
+    ax_m.set_ylim(0, 1)
+    ax_m.legend()
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=90)
+    plt.close(fig)
+    atomic_write_bytes(path, buf.getvalue())
+
+
+class StopFlag:
+    """Set by SIGINT / SIGTERM; the loop saves a checkpoint at the next iteration boundary and stops."""
+
+    def __init__(self) -> None:
+        self.raised = False
+        self._old: dict[int, Any] = {}
+
+    def install(self) -> None:
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            self._old[sig] = signal.signal(sig, self._handle)
+
+    def _handle(self, signum: int, frame: Any) -> None:
+        self.raised = True
+
+    def restore(self) -> None:
+        for sig, old in self._old.items():
+            signal.signal(sig, old)
+
+
+def run_training(
+    data: str | Path,
+    out: str | Path,
+    configs: Configs | None = None,
+    explicit: dict[str, dict[str, Any]] | None = None,
+    resume: bool = False,
+    overwrite: bool = False,
+    train_split: str = "train",
+    val_split: str = "val",
+    device: str | None = None,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Train (or resume) a run in ``out`` on the data set in ``data``; returns the best validation metrics.
+
+    ``configs`` are used for a new run; with ``resume`` the run's saved configs
+    are used and ``explicit`` (the settings the user typed) may only change
+    what does not alter the result (``RESUME_FREE``).
+    """
+    data, out = Path(data).resolve(), Path(out)
+    dd, dev = init_distributed(device)
+    check_run_folder(out, resume, overwrite)
+    state: dict[str, Any] | None = None
+    if resume:
+        ckpt = load_checkpoint(out / "last.pt")
+        if "state" not in ckpt:
+            raise DetectorError(f"{out / 'last.pt'} holds no training state (is it an exported best.pt?)")
+        state = ckpt["state"]
+        cfgs = resume_configs(Configs.from_dict(ckpt["run"]["configs"]), explicit or {}, out)
+        saved_data = Path(ckpt["run"]["data"])
+        if saved_data != data:
+            raise DetectorError(f"--resume: the run was trained on {saved_data}, not {data}")
+        train_split, val_split = ckpt["run"]["train_split"], ckpt["run"]["val_split"]
+    else:
+        cfgs = configs or Configs()
+    tc = cfgs.train
+    check_input_size(*tc.imgsz)
+    if tc.epochs < 1 or tc.batch < 1:
+        raise DetectorError(f"--epochs and --batch must be >= 1, got {tc.epochs}, {tc.batch}")
+    if tc.batch % dd.world:
+        raise DetectorError(f"--batch {tc.batch} must be divisible by the {dd.world} torchrun processes")
+    if tc.threads > 0:
+        torch.set_num_threads(tc.threads)
+
+    train_data = load_split(data, train_split)
+    val_data = load_split(data, val_split)
+    check_same_categories(train_data.categories, val_data.categories, f"split {train_split}", f"split {val_split}")
+    categories = train_data.categories
+    n_train = len(train_data.records)
+    ipe = n_train // tc.batch
+    if ipe < 1:
+        raise DetectorError(f"split {train_split} has {n_train} usable images, fewer than --batch {tc.batch}")
+    ann_hash = file_sha256(train_data.ann_path)
+    if state is not None and ckpt["run"].get("train_ann_sha256") not in (None, ann_hash):
+        raise DetectorError(f"--resume: {train_data.ann_path} changed since the run started")
+
+    torch.manual_seed(tc.seed)
+    torch.use_deterministic_algorithms(True, warn_only=True)
+    torch.backends.cudnn.benchmark = False
+    net = YoloNet(cfgs.model, len(categories)).to(dev).to(memory_format=torch.channels_last)
+    ema = ModelEma(net, tc.ema_decay, tc.ema_tau)
+    opt = torch.optim.AdamW(param_groups(net, tc.weight_decay), lr=tc.lr, betas=(0.937, 0.999))
+    loss_fn = DetectionLoss(cfgs.loss, len(categories), cfgs.model.reg_max)
+    points, stride = net.anchors(tc.imgsz[1], tc.imgsz[0], dev)
+    total = tc.epochs * ipe
+    warmup = warmup_iters(tc, ipe)
+    start_epoch, start_iter, history, best_ap = 0, 0, [], -1.0
+    epoch_sums: dict[str, float] = {}
+    if state is not None:
+        net.load_state_dict(state["model"])
+        ema.module.load_state_dict(state["ema"])
+        ema.updates = int(state["ema_updates"])
+        opt.load_state_dict(state["optimizer"])
+        start_epoch, start_iter = int(state["epoch"]), int(state["iter"])
+        history, best_ap = list(state["history"]), float(state["best_ap"])
+        epoch_sums = dict(state["epoch_sums"])
+    model: nn.Module = net
+    if dd.world > 1:
+        model = nn.parallel.DistributedDataParallel(net, device_ids=[dev.index] if dev.type == "cuda" else None)
+
+    run_info = {
+        "configs": cfgs.as_dict(),
+        "data": str(data),
+        "train_split": train_split,
+        "val_split": val_split,
+        "train_ann_sha256": ann_hash,
+        "categories": [{"id": c.id, "name": c.name} for c in categories],
+        "train_images": n_train,
+        "params": count_parameters(net),
+        "command": sys.argv,
+        "world_size": dd.world,
+        "device": str(dev),
+        "versions": {
+            "python": platform.python_version(),
+            "torch": str(torch.__version__),
+            "numpy": str(np.__version__),
+        },
+        "dataset_json": _dataset_summary(data),
+    }
+    if dd.main:
+        out.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(out / "args.json", json.dumps(run_info, indent=2) + "\n")
+        log.info(
+            "training %s params on %d images (%s), %d classes, %d epochs x %d iterations, batch %d, %s",
+            f"{count_parameters(net):,}",
+            n_train,
+            train_split,
+            len(categories),
+            tc.epochs,
+            ipe,
+            tc.batch,
+            dev,
+        )
+
+    dataset = TrainDataset(train_data, tc.imgsz, cfgs.augment, tc.seed)
+    stop = StopFlag()
+    if dd.world == 1:
+        stop.install()
+    local = tc.batch // dd.world
+    iters_this_call = 0
+    last_path = out / "last.pt"
+
+    def save_last(epoch: int, it: int) -> None:
+        if not dd.main:
+            return
+        ckpt_out = make_checkpoint(net, ema.module.state_dict(), categories, tc.imgsz, cfgs.post, {}, run_info)
+        ckpt_out["state"] = {
+            "model": net.state_dict(),
+            "ema": ema.module.state_dict(),
+            "ema_updates": ema.updates,
+            "optimizer": opt.state_dict(),
+            "epoch": epoch,
+            "iter": it,
+            "history": history,
+            "best_ap": best_ap,
+            "epoch_sums": epoch_sums,
+        }
+        atomic_torch_save(last_path, ckpt_out)
+
+    try:
+        for epoch in range(start_epoch, tc.epochs):
+            mosaic = epoch < tc.epochs - cfgs.augment.close_mosaic
+            dataset.set_epoch(epoch, mosaic)
+            order = epoch_order(n_train, tc.seed, epoch)
+            first = start_iter if epoch == start_epoch else 0
+            if first == 0:
+                epoch_sums = {"loss": 0.0, "box": 0.0, "cls": 0.0, "dfl": 0.0, "n": 0, "images": 0, "time": 0.0}
+                epoch_sums["skipped"] = 0
+            indices = [
+                int(i)
+                for b in range(first, ipe)
+                for i in order[b * tc.batch + dd.rank * local : b * tc.batch + (dd.rank + 1) * local]
+            ]
+            loader = torch.utils.data.DataLoader(
+                torch.utils.data.Subset(dataset, indices),
+                batch_size=local,
+                shuffle=False,
+                num_workers=tc.workers,
+                collate_fn=collate,
+                worker_init_fn=worker_init,
+                pin_memory=dev.type == "cuda",
+            )
+            model.train()
+            bar = tqdm(
+                loader,
+                total=ipe - first,
+                initial=0,
+                desc=f"epoch {epoch + 1}/{tc.epochs}",
+                unit="it",
+                disable=not (progress and dd.main),
+                dynamic_ncols=True,
+            )
+            tick = time.perf_counter()
+            for it, batch in enumerate(bar, start=first):
+                step = epoch * ipe + it
+                lr = learning_rate(step, total, warmup, tc.lr, tc.lr_final)
+                for g in opt.param_groups:
+                    g["lr"] = lr
+                for file, why in batch["skipped"]:
+                    log.warning("skipped image %s: %s", file, why)
+                epoch_sums["skipped"] += len(batch["skipped"])
+                if batch["images"] is not None:
+                    images = batch["images"].to(dev, non_blocking=True).float().div_(255.0)
+                    images = images.contiguous(memory_format=torch.channels_last)
+                    raw = model(images)
+                    loss, parts = loss_fn(raw, points, stride, targets_to(batch["targets"], dev))
+                    opt.zero_grad(set_to_none=True)
+                    loss.backward()
+                    nn.utils.clip_grad_norm_(net.parameters(), tc.grad_clip)
+                    opt.step()
+                    ema.update(net)
+                    epoch_sums["loss"] += float(loss.detach())
+                    for k, v in parts.items():
+                        epoch_sums[k] += v
+                    epoch_sums["n"] += 1
+                    epoch_sums["images"] += images.shape[0] * dd.world
+                    n = max(epoch_sums["n"], 1)
+                    bar.set_postfix(loss=f"{epoch_sums['loss'] / n:.3f}", lr=f"{lr:.2e}")
+                iters_this_call += 1
+                done = it + 1
+                stopping = stop.raised or (tc.stop_after_iters > 0 and iters_this_call >= tc.stop_after_iters)
+                periodic = tc.save_every_iters > 0 and done % tc.save_every_iters == 0
+                if done < ipe and (stopping or periodic):
+                    epoch_sums["time"] += time.perf_counter() - tick
+                    tick = time.perf_counter()
+                    save_last(epoch, done)
+                if stopping and done < ipe:
+                    bar.close()
+                    log.info("stopped at epoch %d, iteration %d/%d; --resume continues", epoch + 1, done, ipe)
+                    return {"stopped": True, "epoch": epoch, "iter": done}
+            bar.close()
+            epoch_sums["time"] += time.perf_counter() - tick
+            n = max(epoch_sums["n"], 1)
+            row: dict[str, Any] = {
+                "epoch": epoch + 1,
+                "iters": (epoch + 1) * ipe,
+                "lr": learning_rate((epoch + 1) * ipe - 1, total, warmup, tc.lr, tc.lr_final),
+                "loss": epoch_sums["loss"] / n,
+                "box": epoch_sums["box"] / n,
+                "cls": epoch_sums["cls"] / n,
+                "dfl": epoch_sums["dfl"] / n,
+                "train_s": epoch_sums["time"],
+                "images_per_s": epoch_sums["images"] / max(epoch_sums["time"], 1e-9),
+                "skipped_images": int(epoch_sums["skipped"]),
+            }
+            validate = (epoch + 1) % tc.val_every == 0 or epoch + 1 == tc.epochs
+            if dd.main and validate:
+                det = Detector(copy.deepcopy(ema.module), categories, tc.imgsz, cfgs.post, dev)
+                metrics, _, _ = evaluate_split(
+                    det, val_data, batch=max(local, 1), workers=tc.workers, progress=progress
+                )
+                row.update({k: metrics[k] for k in ("AP", "AP50", "AP75", "AP_small", "AR100")})
+                if metrics["AP"] > best_ap:
+                    best_ap = metrics["AP"]
+                    best = make_checkpoint(
+                        net, ema.module.state_dict(), categories, tc.imgsz, cfgs.post, metrics, run_info
+                    )
+                    best["metrics"]["epoch"] = epoch + 1
+                    atomic_torch_save(out / "best.pt", best)
+            else:
+                row.update({k: "" for k in ("AP", "AP50", "AP75", "AP_small", "AR100")})
+            history.append(row)
+            if dd.main:
+                log.info(
+                    "epoch %d/%d: loss %.4f (box %.4f cls %.4f dfl %.4f)%s, %.1f images/s%s",
+                    epoch + 1,
+                    tc.epochs,
+                    row["loss"],
+                    row["box"],
+                    row["cls"],
+                    row["dfl"],
+                    f", val AP {row['AP']:.4f} AP50 {row['AP50']:.4f}" if validate else "",
+                    row["images_per_s"],
+                    f", {row['skipped_images']} images skipped" if row["skipped_images"] else "",
+                )
+                write_metrics_csv(out / "metrics.csv", history)
+                plot_curves(out / "curves.png", history)
+            save_last(epoch + 1, 0)
+            if dd.world > 1:
+                dist.barrier()
+            if stop.raised:
+                log.info("stopped after epoch %d; --resume continues", epoch + 1)
+                return {"stopped": True, "epoch": epoch + 1, "iter": 0}
+    finally:
+        stop.restore()
+    if dd.main and not (out / "best.pt").exists():
+        # no validation ran in this call (a resumed, already finished run): keep best.pt consistent
+        atomic_torch_save(
+            out / "best.pt", make_checkpoint(net, ema.module.state_dict(), categories, tc.imgsz, cfgs.post)
+        )
+    best_metrics = load_checkpoint(out / "best.pt")["metrics"] if dd.main else {}
+    return {"stopped": False, "best": best_metrics, "history": history}
+
+
+def _dataset_summary(data: Path) -> Any:
+    """The data set's own ``dataset.json`` (config, seed, counts) when present and small, for provenance."""
+    path = data / "dataset.json"
+    if not path.is_file() or path.stat().st_size > 200_000:
+        return None
+    try:
+        return json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError):
+        return None
