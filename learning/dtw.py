@@ -4,20 +4,24 @@ Local cost between sample ``i`` of series ``a`` and sample ``j`` of series ``b``
 
     c[i, j] = ||p_a[i] - p_b[j]||^2 + w_rot * d(q_a[i], q_b[j])^2
 
-with ``d`` the geodesic angle (radians, sign-invariant).  The accumulated cost
-``D[i, j] = c[i, j] + min(D[i-1, j-1], D[i-1, j], D[i, j-1])`` is computed one row
-at a time, vectorised over the row: along a row the recurrence
-``D[i, j] = min(a[j], c[i, j] + D[i, j-1])`` with ``a[j] = c[i, j] + min(D[i-1, j-1], D[i-1, j])``
-has the closed form ``D[i, j] = S[j] + min_{k <= j} (a[k] - S[k])``, ``S`` the running
-sum of ``c[i, :]``, i.e. one cumulative minimum per row (no Python loop per cell).
+with ``d`` the geodesic angle (radians, sign-invariant).  The accumulated cost is
+``D[i, j] = c[i, j] + min(D[i-1, j-1], D[i-1, j], D[i, j-1])``, vectorised with no
+Python loop per cell, the costs computed in blocks of rows that stay in cache:
 
-An optional Sakoe-Chiba band keeps ``|j - i (n_b - 1) / (n_a - 1)| <= window``.
+- without a band, one anti-diagonal ``k = i + j`` at a time: its cells depend
+  only on diagonals ``k - 1`` and ``k - 2``, so each step is three whole-row
+  operations on a skewed copy of the matrix (one contiguous row per diagonal);
+- with a Sakoe-Chiba band (``|j - i (n_b - 1) / (n_a - 1)| <= window``), one row
+  at a time: along a row ``D[i, j] = min(a[j], c[i, j] + D[i, j-1])`` with
+  ``a[j] = c[i, j] + min(D[i-1, j-1], D[i-1, j])`` has the closed form
+  ``D[i, j] = S[j] + min_{k <= j} (a[k] - S[k])``, ``S`` the running sum of
+  ``c[i, :]``: one cumulative minimum per row, restricted to the band.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -29,6 +33,60 @@ FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 
 
+BLOCK_ROWS = 32
+"""Rows of the cost matrix computed and accumulated together (a block stays in the CPU cache)."""
+
+
+def _check_series(
+    a_positions: ArrayLike,
+    b_positions: ArrayLike,
+    a_quaternions: ArrayLike | None,
+    b_quaternions: ArrayLike | None,
+    w_rot: float,
+) -> tuple[FloatArray, FloatArray, FloatArray | None, FloatArray | None]:
+    a = np.asarray(a_positions, dtype=np.float64)
+    b = np.asarray(b_positions, dtype=np.float64)
+    if a.ndim != 2 or b.ndim != 2 or a.shape[1] != b.shape[1]:
+        raise ValueError(f"cost_matrix: expected positions (n_a, k) and (n_b, k), got {a.shape} and {b.shape}")
+    if (a_quaternions is None) != (b_quaternions is None):
+        raise ValueError("cost_matrix: give quaternions for both series or for neither")
+    if not (w_rot >= 0 and math.isfinite(w_rot)):
+        raise ValueError(f"w_rot must be finite and >= 0, got {w_rot}")
+    if a_quaternions is None or b_quaternions is None or w_rot == 0.0:
+        return a, b, None, None
+    qa = np.asarray(a_quaternions, dtype=np.float64)
+    qb = np.asarray(b_quaternions, dtype=np.float64)
+    if qa.shape != (len(a), 4) or qb.shape != (len(b), 4):
+        raise ValueError(
+            f"cost_matrix: expected quaternions ({len(a)}, 4) and ({len(b)}, 4), got {qa.shape}, {qb.shape}"
+        )
+    return a, b, qa, qb
+
+
+class _CostRows:
+    """Rows of the local cost matrix, computed on demand (see :func:`cost_matrix`)."""
+
+    def __init__(self, a: FloatArray, b: FloatArray, qa: FloatArray | None, qb: FloatArray | None, w_rot: float):
+        # ||a - b||^2 = [a, |a|^2, 1] . [-2 b, 1, |b|^2]: one matrix product per block
+        self.a_aug = np.concatenate([a, np.einsum("ij,ij->i", a, a)[:, None], np.ones((len(a), 1))], axis=1)
+        self.b_aug_t = np.ascontiguousarray(
+            np.concatenate([-2.0 * b, np.ones((len(b), 1)), np.einsum("ij,ij->i", b, b)[:, None]], axis=1).T
+        )
+        self.qa, self.qb = qa, qb
+        self.sqrt_w = math.sqrt(w_rot)
+        self.scratch = np.empty((BLOCK_ROWS, len(b))) if qa is not None else None
+
+    def fill(self, r0: int, r1: int, out: FloatArray) -> None:
+        """Write cost rows ``r0 .. r1 - 1`` (at most BLOCK_ROWS) into ``out`` (r1 - r0, n_b)."""
+        np.matmul(self.a_aug[r0:r1], self.b_aug_t, out=out)
+        np.maximum(out, 0.0, out=out)  # rounding can make tiny distances negative
+        if self.qa is not None and self.qb is not None and self.scratch is not None:
+            d = pairwise_angle(self.qa[r0:r1], self.qb, out=self.scratch[: r1 - r0])
+            d *= self.sqrt_w
+            np.multiply(d, d, out=d)
+            out += d
+
+
 def cost_matrix(
     a_positions: ArrayLike,
     b_positions: ArrayLike,
@@ -36,7 +94,6 @@ def cost_matrix(
     b_quaternions: ArrayLike | None = None,
     w_rot: float = 1.0,
     out: FloatArray | None = None,
-    rot_buffer: FloatArray | None = None,
 ) -> FloatArray:
     """Local DTW costs ``||p_a - p_b||^2 + w_rot * d(q_a, q_b)^2`` for all pairs.
 
@@ -50,30 +107,19 @@ def cost_matrix(
         Orientations; omitted (both) for a Euclidean cost.
     w_rot : float
         Weight of the squared geodesic angle, m^2 / rad^2.
-    out, rot_buffer : ndarray, shape (n_a, n_b), optional
-        Buffers for the result and for the rotation term (saves allocations in loops).
+    out : ndarray, shape (n_a, n_b), optional
+        Buffer for the result.
 
     Returns
     -------
     c : ndarray, shape (n_a, n_b)
     """
-    a = np.asarray(a_positions, dtype=np.float64)
-    b = np.asarray(b_positions, dtype=np.float64)
-    if a.ndim != 2 or b.ndim != 2 or a.shape[1] != b.shape[1]:
-        raise ValueError(f"cost_matrix: expected positions (n_a, k) and (n_b, k), got {a.shape} and {b.shape}")
-    if (a_quaternions is None) != (b_quaternions is None):
-        raise ValueError("cost_matrix: give quaternions for both series or for neither")
-    # ||a - b||^2 = [a, |a|^2, 1] . [-2 b, 1, |b|^2]: one matrix product, clipped at 0 against rounding
-    ones_a, ones_b = np.ones((len(a), 1)), np.ones((len(b), 1))
-    a_aug = np.concatenate([a, np.einsum("ij,ij->i", a, a)[:, None], ones_a], axis=1)
-    b_aug = np.concatenate([-2.0 * b, ones_b, np.einsum("ij,ij->i", b, b)[:, None]], axis=1)
-    c = np.matmul(a_aug, b_aug.T, out=out)
-    np.maximum(c, 0.0, out=c)
-    if a_quaternions is not None and b_quaternions is not None and w_rot != 0.0:
-        d = pairwise_angle(a_quaternions, b_quaternions, out=rot_buffer)
-        d *= math.sqrt(w_rot)
-        np.multiply(d, d, out=d)
-        c += d
+    a, b, qa, qb = _check_series(a_positions, b_positions, a_quaternions, b_quaternions, w_rot)
+    c = np.empty((len(a), len(b))) if out is None else out
+    rows = _CostRows(a, b, qa, qb, w_rot)
+    for r0 in range(0, len(a), BLOCK_ROWS):
+        r1 = min(len(a), r0 + BLOCK_ROWS)
+        rows.fill(r0, r1, c[r0:r1])
     return c
 
 
@@ -97,17 +143,14 @@ def band_limits(n_a: int, n_b: int, window: float | None) -> tuple[IntArray, Int
     return lo, hi
 
 
-def accumulate_inplace(c: FloatArray, lo: IntArray, hi: IntArray) -> FloatArray:
-    """Turn local costs (n_a, n_b) into accumulated DTW costs, in place.
-
-    Cells outside the band ``lo[i] <= j < hi[i]`` become ``inf``.  See the
-    module docstring for the row recurrence.  Returns ``c``.
-    """
-    n_a, n_b = c.shape
-    np.cumsum(c, axis=1, out=c)  # S, running sums along each row
-    c[0, hi[0] :] = np.inf
-    tmp = np.empty(n_b)
-    for i in range(1, n_a):
+def _accumulate_rows(c: FloatArray, lo: IntArray, hi: IntArray, r0: int, r1: int, tmp: FloatArray) -> None:
+    """Rows ``r0 .. r1 - 1`` of ``c`` hold running sums ``S`` of local costs and row ``r0 - 1``
+    holds accumulated costs; turn the rows into accumulated costs (module docstring)."""
+    n_b = c.shape[1]
+    if r0 == 0:
+        c[0, hi[0] :] = np.inf  # D[0, j] = S[j] inside the band
+        r0 = 1
+    for i in range(r0, r1):
         prev, row = c[i - 1], c[i]
         l, h = int(lo[i]), int(hi[i])
         t = tmp[: h - l]
@@ -119,13 +162,162 @@ def accumulate_inplace(c: FloatArray, lo: IntArray, hi: IntArray) -> FloatArray:
         else:
             np.minimum(prev[l:h], prev[l - 1 : h - 1], out=t)
             np.subtract(t, row[l - 1 : h - 1], out=t)
-        np.fmin.accumulate(t, out=t)  # fmin: same result without NaN, faster scan
+        np.fmin.accumulate(t, out=t)  # fmin: the same result as minimum here (no NaN), and a faster scan
         np.add(t, row[l:h], out=row[l:h])
         if l > 0:
             row[:l] = np.inf
         if h < n_b:
             row[h:] = np.inf
+
+
+def accumulate_inplace(c: FloatArray, lo: IntArray, hi: IntArray) -> FloatArray:
+    """Turn local costs (n_a, n_b) into accumulated DTW costs, in place.
+
+    Cells outside the band ``lo[i] <= j < hi[i]`` become ``inf``.  See the
+    module docstring for the row recurrence.  Returns ``c``.
+    """
+    np.cumsum(c, axis=1, out=c)  # S, running sums along each row
+    _accumulate_rows(c, lo, hi, 0, c.shape[0], np.empty(c.shape[1]))
     return c
+
+
+def _skewed_accumulate(
+    fill: Callable[[int, int, FloatArray], None], n_a: int, n_b: int, work: FloatArray | None = None
+) -> FloatArray:
+    """Accumulated DTW costs without a band, one anti-diagonal at a time.
+
+    ``fill(r0, r1, out)`` writes local-cost rows ``r0 .. r1 - 1`` into ``out``.
+    Cell ``(i, j)`` lives at ``S[i + j, i + 1]`` of the returned (n_a + n_b - 1, n_a + 1)
+    array: each anti-diagonal is one contiguous row, and its cells depend only on
+    the two rows before, ``D(i, j) = c + min(S[k-1, i], S[k-1, i+1], S[k-2, i])`` with
+    ``k = i + j``, so every step is three whole-row numpy operations (no scan).
+    Column 0 and the cells just past each early diagonal hold ``inf``.
+    """
+    K, L = n_a + n_b - 1, n_a + 1
+    S = np.empty((K, L)) if work is None else work[: K * L].reshape(K, L)
+    S[:, 0] = np.inf
+    m = np.arange(min(n_a - 1, K))
+    S.reshape(-1)[m * L + m + 2] = np.inf  # cell (m + 1, -1) of diagonal m
+    # skewed view: V[i, j] = S[i + j, i + 1]
+    V = np.lib.stride_tricks.as_strided(S[:, 1:], shape=(n_a, n_b), strides=((L + 1) * 8, L * 8), writeable=True)
+    block = np.empty((BLOCK_ROWS, n_b))
+    tmp = np.empty(n_a)
+    rows = list(S)  # 1-D row views: cheaper to slice than S[k, a:b] in the loop
+    k_all = np.arange(K)
+    lows = np.maximum(0, k_all - n_b + 1).tolist()
+    highs = (np.minimum(k_all, n_a - 1) + 1).tolist()
+    minimum, add = np.minimum, np.add
+    done = 1  # diagonal 0 is the local cost of (0, 0)
+    for r0 in range(0, n_a, BLOCK_ROWS):
+        r1 = min(n_a, r0 + BLOCK_ROWS)
+        fill(r0, r1, block[: r1 - r0])
+        V[r0:r1] = block[: r1 - r0]  # the block's footprint in S stays in cache
+        last = r1 if r1 < n_a else K  # diagonals k < r1 only touch rows i <= k < r1
+        for k in range(done, last):
+            lo, hi = lows[k], highs[k]
+            t = tmp[: hi - lo]
+            up = rows[k - 1]
+            minimum(up[lo:hi], up[lo + 1 : hi + 1], out=t)  # (i-1, j), (i, j-1)
+            if k >= 2:
+                minimum(t, rows[k - 2][lo:hi], out=t)  # (i-1, j-1)
+            cur = rows[k][lo + 1 : hi + 1]
+            add(t, cur, out=cur)
+        done = max(done, last)
+    return S
+
+
+def _skewed_backtrack(S: FloatArray, n_a: int, n_b: int) -> IntArray:
+    """Optimal path (L, 2) from :func:`_skewed_accumulate` output; ties as in :func:`backtrack`."""
+    i, j = n_a - 1, n_b - 1
+    path = [(i, j)]
+    item = S.item
+    while i > 0 or j > 0:
+        if i == 0:
+            j -= 1
+        elif j == 0:
+            i -= 1
+        else:
+            k = i + j
+            diag, up, left = item(k - 2, i), item(k - 1, i), item(k - 1, i + 1)
+            if diag <= up and diag <= left:
+                i, j = i - 1, j - 1
+            elif up <= left:
+                i -= 1
+            else:
+                j -= 1
+        path.append((i, j))
+    return np.array(path[::-1], dtype=np.intp)
+
+
+def _banded_dtw(
+    fill: Callable[[int, int, FloatArray], None], n_a: int, n_b: int, window: float, work: FloatArray | None
+) -> tuple[IntArray, float]:
+    """DTW inside a Sakoe-Chiba band, one row at a time (module docstring), block by block in cache."""
+    D = np.empty((n_a, n_b)) if work is None else work[: n_a * n_b].reshape(n_a, n_b)
+    lo, hi = band_limits(n_a, n_b, window)
+    tmp = np.empty(n_b)
+    for r0 in range(0, n_a, BLOCK_ROWS):
+        r1 = min(n_a, r0 + BLOCK_ROWS)
+        block = D[r0:r1]
+        fill(r0, r1, block)
+        np.cumsum(block, axis=1, out=block)
+        _accumulate_rows(D, lo, hi, r0, r1, tmp)
+    return backtrack(D), float(D[-1, -1])
+
+
+def _dtw(
+    fill: Callable[[int, int, FloatArray], None],
+    n_a: int,
+    n_b: int,
+    window: float | None,
+    work: FloatArray | None,
+) -> tuple[IntArray, float]:
+    if n_a == 0 or n_b == 0:
+        raise ValueError(f"DTW of an empty series, got lengths {n_a} and {n_b}")
+    if window is not None:
+        return _banded_dtw(fill, n_a, n_b, window, work)
+    S = _skewed_accumulate(fill, n_a, n_b, work)
+    return _skewed_backtrack(S, n_a, n_b), float(S[-1, n_a])
+
+
+def work_size(n_a: int, n_b: int) -> int:
+    """Length of a work buffer that :func:`pose_dtw` and :func:`dtw_path` can reuse for (n_a, n_b) inputs."""
+    return (n_a + n_b - 1) * (n_a + 1)
+
+
+def pose_dtw(
+    a_positions: ArrayLike,
+    b_positions: ArrayLike,
+    a_quaternions: ArrayLike | None = None,
+    b_quaternions: ArrayLike | None = None,
+    w_rot: float = 1.0,
+    window: float | None = None,
+    work: FloatArray | None = None,
+) -> tuple[IntArray, float]:
+    """DTW of two pose series with the manifold cost of :func:`cost_matrix`.
+
+    The same result as ``dtw_path(cost_matrix(...), window)``, with the costs
+    computed block by block (never a separate full cost matrix).
+
+    Parameters
+    ----------
+    a_positions, b_positions, a_quaternions, b_quaternions, w_rot
+        As for :func:`cost_matrix`.
+    window : float, optional
+        Sakoe-Chiba band half-width in samples (see :func:`band_limits`).
+    work : ndarray, 1-D, optional
+        Work buffer of at least :func:`work_size` elements, reused between calls.
+
+    Returns
+    -------
+    path : ndarray of int, shape (L, 2)
+        Index pairs ``(i, j)`` from ``(0, 0)`` to ``(n_a - 1, n_b - 1)``.
+    total : float
+        Sum of local costs along the path.
+    """
+    a, b, qa, qb = _check_series(a_positions, b_positions, a_quaternions, b_quaternions, w_rot)
+    rows = _CostRows(a, b, qa, qb, w_rot)
+    return _dtw(rows.fill, len(a), len(b), window, work)
 
 
 def backtrack(D: FloatArray) -> IntArray:
@@ -171,14 +363,16 @@ def dtw_path(cost: ArrayLike, window: float | None = None) -> tuple[IntArray, fl
     total : float
         Sum of local costs along the path.
     """
-    c = np.array(cost, dtype=np.float64)
+    c = np.asarray(cost, dtype=np.float64)
     if c.ndim != 2 or c.shape[0] < 1 or c.shape[1] < 1:
         raise ValueError(f"dtw_path: expected a cost matrix (n_a, n_b), got shape {c.shape}")
     if not np.all(np.isfinite(c)) or np.any(c < 0):
         raise ValueError("dtw_path: costs must be finite and non-negative")
-    lo, hi = band_limits(c.shape[0], c.shape[1], window)
-    D = accumulate_inplace(c, lo, hi)
-    return backtrack(D), float(D[-1, -1])
+
+    def fill(r0: int, r1: int, out: FloatArray) -> None:
+        out[...] = c[r0:r1]
+
+    return _dtw(fill, c.shape[0], c.shape[1], window, None)
 
 
 def warp_to_reference(
@@ -287,25 +481,13 @@ def dtw_align(
         raise ValueError(f"dtw_align: n_samples must be at least 2, got {n_samples}")
     t_new = np.linspace(ref.t[0], ref.t[-1], n_out)
     q_ref_series = check_quaternions(ref.quaternions)
-    size = n_ref * max(len(d) for d in ds)
-    buf, rot_buf = np.empty(size), np.empty(size)
+    work = np.empty(max(work_size(n_ref, len(d)) for d in ds))
     out = []
     for d in ds:
         if d is ref:
             p_w, q_w = ref.positions, q_ref_series
         else:
-            shape = (n_ref, len(d))
-            c = cost_matrix(
-                ref.positions,
-                d.positions,
-                q_ref_series,
-                d.quaternions,
-                w_rot,
-                out=buf[: shape[0] * shape[1]].reshape(shape),
-                rot_buffer=rot_buf[: shape[0] * shape[1]].reshape(shape),
-            )
-            lo, hi = band_limits(n_ref, len(d), window)
-            path = backtrack(accumulate_inplace(c, lo, hi))
+            path, _ = pose_dtw(ref.positions, d.positions, q_ref_series, d.quaternions, w_rot, window, work)
             p_w, q_w = warp_to_reference(path, n_ref, d.positions, d.quaternions)
         p_new, q_new = resample(ref.t, p_w, q_w, t_new)
         out.append(Demonstration(t_new, p_new, q_new, d.frames, d.rate_hz, d.name, d.frame))

@@ -27,7 +27,6 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.linalg import solve_triangular
-from scipy.special import logsumexp
 
 from learning.database import ReferenceDatabase
 
@@ -117,12 +116,18 @@ def m_step(X: FloatArray, resp: FloatArray, reg_covar: float) -> tuple[FloatArra
     """Weights (C,), means (C, D), covariances (C, D, D) from responsibilities (n, C)."""
     nk = resp.sum(axis=0) + 10.0 * np.finfo(np.float64).eps
     means = resp.T @ X / nk[:, None]
-    covs = np.empty((resp.shape[1], X.shape[1], X.shape[1]))
-    for c in range(resp.shape[1]):
-        diff = X - means[c]
-        covs[c] = (resp[:, c] * diff.T) @ diff / nk[c]
-        covs[c].flat[:: X.shape[1] + 1] += reg_covar
+    diff = X[None, :, :] - means[:, None, :]  # (C, n, D)
+    # Sigma_c = sum_n r_nc (x_n - mu_c)(x_n - mu_c)^T / N_c + reg I
+    covs = np.matmul(np.swapaxes(diff * resp.T[:, :, None], 1, 2), diff) / nk[:, None, None]
+    covs += reg_covar * np.eye(X.shape[1])[None]
     return nk / len(X), means, covs
+
+
+def log_sum_exp(a: FloatArray) -> FloatArray:
+    """``log(sum_c exp(a[n, c]))`` per row of (n, C), shifted by the row maximum so nothing overflows."""
+    top = np.max(a, axis=1, keepdims=True)
+    top = np.where(np.isfinite(top), top, 0.0)
+    return np.log(np.sum(np.exp(a - top), axis=1)) + top[:, 0]
 
 
 def log_gaussians(X: FloatArray, means: FloatArray, covs: FloatArray) -> FloatArray:
@@ -134,27 +139,31 @@ def log_gaussians(X: FloatArray, means: FloatArray, covs: FloatArray) -> FloatAr
         If a covariance is not positive definite (singular data; raise ``reg_covar``).
     """
     n, D = X.shape
-    out = np.empty((n, len(means)))
-    for c in range(len(means)):
-        try:
-            L = np.linalg.cholesky(covs[c])
-        except np.linalg.LinAlgError:
-            raise ValueError(
-                f"covariance of component {c} is singular or not positive definite "
-                f"(smallest eigenvalue {np.linalg.eigvalsh(covs[c])[0]:.3g}); the data is degenerate in some "
-                "direction: raise reg_covar"
-            ) from None
-        # z = L^-1 (x - mu); log N = -(D log 2 pi + log det Sigma + |z|^2) / 2
-        z = solve_triangular(L, (X - means[c]).T, lower=True, check_finite=False)
-        out[:, c] = -0.5 * (D * LOG_2PI + 2.0 * np.sum(np.log(np.diag(L))) + np.einsum("ij,ij->j", z, z))
-    return out
+    C = len(means)
+    try:
+        L = np.linalg.cholesky(covs)  # (C, D, D)
+    except np.linalg.LinAlgError:
+        low = np.linalg.eigvalsh(covs)[:, 0]
+        c = int(np.argmin(low))
+        raise ValueError(
+            f"covariance of component {c} is singular or not positive definite (smallest eigenvalue "
+            f"{low[c]:.3g}); the data is degenerate in some direction: raise reg_covar"
+        ) from None
+    # z = L^-1 (x - mu) through the (D x D) inverse factors, as scikit-learn's precisions_cholesky_:
+    # one batched product instead of C triangular solves over all samples
+    eye = np.eye(D)
+    inv_L = np.stack([solve_triangular(L[c], eye, lower=True, check_finite=False) for c in range(C)])
+    z = np.matmul(X[None, :, :] - means[:, None, :], np.swapaxes(inv_L, 1, 2))  # (C, n, D)
+    log_det = 2.0 * np.sum(np.log(np.diagonal(L, axis1=1, axis2=2)), axis=1)  # (C,)
+    # log N = -(D log 2 pi + log det Sigma + |z|^2) / 2
+    return -0.5 * (D * LOG_2PI + log_det[None, :] + np.einsum("cnd,cnd->nc", z, z))
 
 
 def e_step(X: FloatArray, weights: FloatArray, means: FloatArray, covs: FloatArray) -> tuple[float, FloatArray]:
     """Mean log-likelihood and log-responsibilities (n, C), by log-sum-exp."""
     with np.errstate(divide="ignore"):
         weighted = log_gaussians(X, means, covs) + np.log(weights)[None, :]
-    norm = logsumexp(weighted, axis=1)
+    norm = log_sum_exp(weighted)
     return float(np.mean(norm)), weighted - norm[:, None]
 
 
@@ -237,7 +246,7 @@ def gmr(t: ArrayLike, weights: FloatArray, means: FloatArray, covs: FloatArray) 
         log_h = np.log(weights)[None, :] - 0.5 * (
             LOG_2PI + np.log(s_tt)[None, :] + (tq[:, None] - mu_t[None, :]) ** 2 / s_tt[None, :]
         )
-    h = np.exp(log_h - logsumexp(log_h, axis=1, keepdims=True))
+    h = np.exp(log_h - log_sum_exp(log_h)[:, None])
     gain = s_xt / s_tt[:, None]  # (C, d)
     mu_c = mu_x[None, :, :] + (tq[:, None] - mu_t[None, :])[:, :, None] * gain[None, :, :]  # (N, C, d)
     s_c = s_xx - np.einsum("ci,cj->cij", s_xt, gain)  # (C, d, d)
@@ -332,7 +341,7 @@ class GMM:
             raise ValueError("X: contains NaN or inf")
         with np.errstate(divide="ignore"):
             weighted = log_gaussians(arr, self.means_, self.covariances_) + np.log(self.weights_)[None, :]
-        return logsumexp(weighted, axis=1)
+        return log_sum_exp(weighted)
 
     def score(self, X: ArrayLike) -> float:
         """Mean log-likelihood of ``X`` (n, 1 + d) under the fitted mixture."""

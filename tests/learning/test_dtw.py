@@ -8,7 +8,16 @@ import pytest
 from geometry.quaternions import angle_between, exp, exp_at
 from learning import dtw_align
 from learning.demonstrations import Demonstration
-from learning.dtw import backtrack, band_limits, cost_matrix, dtw_path, resample, warp_to_reference
+from learning.dtw import (
+    backtrack,
+    band_limits,
+    cost_matrix,
+    dtw_path,
+    pose_dtw,
+    resample,
+    warp_to_reference,
+    work_size,
+)
 from tests.learning.helpers import random_quaternions
 
 
@@ -149,3 +158,14 @@ def test_dtw_align_accepts_arrays_and_rejects_bad_input() -> None:
         dtw_align([])
     with pytest.raises(ValueError, match=r"\(n, 8\).*got \(50, 7\)"):
         dtw_align([demo.as_array()[:, :7]])
+
+
+@pytest.mark.parametrize("window", [None, 3])
+def test_pose_dtw_equals_dtw_path_of_the_cost_matrix(window: float | None) -> None:
+    rng = np.random.default_rng(11)
+    pa, pb = np.cumsum(rng.normal(size=(70, 3)), axis=0), np.cumsum(rng.normal(size=(90, 3)), axis=0)
+    qa, qb = random_quaternions(70, 12), random_quaternions(90, 13)
+    path, total = pose_dtw(pa, pb, qa, qb, w_rot=2.0, window=window, work=np.empty(work_size(70, 90)))
+    ref_path, ref_total = dtw_path(cost_matrix(pa, pb, qa, qb, w_rot=2.0), window)
+    np.testing.assert_array_equal(path, ref_path)
+    assert total == pytest.approx(ref_total, rel=1e-12)
