@@ -28,6 +28,11 @@ Traps detected here
 - Single-axis motion: rotations between poses all about one axis leave the
   translation along that axis unobservable for every method; detected from
   the spread of the relative rotation axes and raised as an error.
+- A camera turned by nearly 180 degrees in the base frame (the workstation
+  camera looks back at the robot: exactly 180 degrees): TSAI solves for the
+  rotation through ``tan(theta / 2)``, which is singular there, and its answer
+  is off by up to 180 degrees even on exact data; reported as a warning (the
+  residual-based choice never picks it).
 - Inverted robot poses: if the inverses of the given robot poses close the
   loop far better than the poses themselves, the file holds gripper-from-base
   poses; raised as an error.
@@ -74,6 +79,8 @@ TSAI_MIN_CHORD = 0.3
 """OpenCV >= 4.10 TSAI keeps pose pairs with 2 sin(theta/2) >= this (theta >= ~17.3 deg) ..."""
 TSAI_MAX_CHORD = 1.7
 """... and <= this (theta <= ~116.4 deg), and needs at least two such pairs."""
+TSAI_SINGULAR_DEG = 150.0
+"""Warn about TSAI when the camera's rotation in the base frame exceeds this angle (tan(theta/2) blows up at 180)."""
 
 
 @dataclass(frozen=True)
@@ -410,5 +417,12 @@ def calibrate_hand_eye(
         raise CalibrationError(
             "hand-eye: every method failed: " + "; ".join(f"{r.name}: {r.message}" for r in results.values())
         )
-    best = min(ok, key=lambda r: r.residual_mm).name
-    return HandEyeSolution(results, best, warnings, summary)
+    best = min(ok, key=lambda r: r.residual_mm)
+    assert best.T_base_camera is not None
+    turned = rotation_error_deg(np.eye(3), best.T_base_camera[:3, :3])
+    if "TSAI" in results and turned > TSAI_SINGULAR_DEG:
+        warnings.append(
+            f"TSAI: the camera is turned by {turned:.0f} deg in the base frame; TSAI's tan(theta/2) rotation "
+            "parametrisation is singular at 180 deg, so its answer is unreliable here"
+        )
+    return HandEyeSolution(results, best.name, warnings, summary)

@@ -62,10 +62,10 @@ class PoseConfig:
     """Where and how the board may be placed."""
 
     depth_range: tuple[float, float] = (0.6, 1.0)  # board-centre distance along the optical axis, m
-    centre_fraction: float = 0.5  # board centre drawn in this central fraction of the image
+    centre_fraction: float = 0.8  # board centre drawn in this central fraction of the image
     image_margin_px: float = 20.0  # every inner corner this far inside the image
     max_view_angle_deg: float = 55.0  # angle between the board normal and the line of sight
-    tilt_range_deg: tuple[float, float] = (10.0, 40.0)  # tilt away from facing the camera
+    tilt_range_deg: tuple[float, float] = (15.0, 50.0)  # tilt away from facing the camera
     roll_range_deg: float = 70.0  # roll about the board normal, +-
     min_separation_deg: float = 12.0  # rotation between any two kept poses
     table_clearance: float = 0.03  # links (but the base) and the plate stay this far above the table, m

@@ -39,6 +39,7 @@ def pose_pairs(
     axis: np.ndarray | None = None,
     noise_deg: float = 0.0,
     noise_mm: float = 0.0,
+    T_base_camera: np.ndarray = T_BASE_CAMERA,
 ) -> tuple[np.ndarray, np.ndarray]:
     """T_base_gripper and T_camera_board (n, 4, 4) for a board held in front of the camera.
 
@@ -47,13 +48,13 @@ def pose_pairs(
     that attitude; the board poses get the given noise.
     """
     # facing the camera squarely: board axes = camera axes, board centre at the target
-    T_base_board = transform_from(T_BASE_CAMERA[:3, :3], TARGET - T_BASE_CAMERA[:3, :3] @ [0.12, 0.075, 0.0])
+    T_base_board = transform_from(T_base_camera[:3, :3], TARGET - T_base_camera[:3, :3] @ [0.12, 0.075, 0.0])
     face = T_base_board @ invert_transform(T_GRIPPER_BOARD)
     g, c = [], []
     for _ in range(n):
         R = face[:3, :3] @ random_rotation(rng, max_deg, axis)
         T_bg = transform_from(R, face[:3, 3] + rng.uniform(-0.08, 0.08, 3))
-        T_cb = invert_transform(T_BASE_CAMERA) @ T_bg @ T_GRIPPER_BOARD
+        T_cb = invert_transform(T_base_camera) @ T_bg @ T_GRIPPER_BOARD
         g.append(T_bg)
         c.append(perturb(T_cb, rng, noise_deg, noise_mm) if noise_deg or noise_mm else T_cb)
     return np.stack(g), np.stack(c)

@@ -154,3 +154,16 @@ def test_motion_summary_of_known_rotations() -> None:
     assert s["median_rotation_deg"] == pytest.approx(90.0)
     assert s["tsai_pairs"] == 2  # 90 deg pairs qualify (2 sin 45 = 1.41), the 120 deg one not (1.73 > 1.7)
     assert s["axis_spread"] > 0.5
+
+
+def test_trap_tsai_is_singular_for_a_camera_turned_by_180_degrees() -> None:
+    from datagen.workcell import workstation_camera_pose
+
+    X = workstation_camera_pose()  # looks back at the robot: turned by exactly 180 degrees
+    assert rotation_error_deg(np.eye(3), X[:3, :3]) == pytest.approx(180.0)
+    g, c = pose_pairs(np.random.default_rng(12), 12, T_base_camera=X)
+    tsai, park = solve_opencv(g, c, method="TSAI"), solve_opencv(g, c, method="PARK")
+    assert rotation_error_deg(tsai[:3, :3], X[:3, :3]) > 90.0  # wrong even on exact data
+    assert rotation_error_deg(park[:3, :3], X[:3, :3]) < 1e-5
+    sol = calibrate_hand_eye(g, c)
+    assert sol.best != "TSAI" and any("tan(theta/2)" in w for w in sol.warnings)
