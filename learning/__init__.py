@@ -29,7 +29,7 @@ Public API
     db = gmm.regress(t_query)                   # X (n, 1 + d), column 0 is time -> ReferenceDatabase
     kmp = KMP(length_scale=0.1, lambda_mean=1.0, lambda_cov=1.0, derivatives=False).fit(db)
     mean, cov = kmp.with_via_points([(t, mean, cov), ...]).predict(t_star)      # (M, d), (M, d, d)
-    aligned = dtw_align(demos, reference=0, w_rot=1.0, window=None, n_samples=None)
+    aligned = dtw_align(demos, reference=0, w_rot=1.0, window=None, n_samples=None)  # list of Demonstration
     pose_kmp = PoseKMP(length_scale=0.1).fit(db6, q_aux)  # db6 means [p, u]
     positions, quaternions, covariances = pose_kmp.with_via_points([(t, p, q), ...]).predict(t_star)
 
@@ -58,7 +58,7 @@ Modules
 demonstrations  the Demonstration record, validation, CSV + JSON files
 frames          local-frame projection and back, pose covariances into the base frame
 signs           quaternion sign continuity and agreement with a data reference
-dtw             manifold DTW (vectorised rows), alignment and resampling
+dtw             manifold DTW (anti-diagonal wavefront, or rows in a band), alignment, resampling
 gmm             GMM (k-means / time-bin init, log-sum-exp EM) and GMR
 database        ReferenceDatabase and via-point insertion
 kmp             KMP with Cholesky solves, optional derivative kernel blocks
@@ -76,9 +76,26 @@ model code (only ``demonstrations``, ``skill_file`` and the CLI do I/O).
 """
 
 from learning.database import ReferenceDatabase
+from learning.demonstrations import Demonstration, read_demonstrations
 from learning.dtw import dtw_align
 from learning.gmm import GMM
 from learning.kmp import KMP
 from learning.pose_kmp import PoseKMP
+from learning.skill import Plan, Skill, SkillConfig, fit_skill
+from learning.skill_file import load_skill, save_skill
 
-__all__ = ["GMM", "KMP", "PoseKMP", "ReferenceDatabase", "dtw_align"]
+__all__ = [
+    "GMM",
+    "KMP",
+    "Demonstration",
+    "Plan",
+    "PoseKMP",
+    "ReferenceDatabase",
+    "Skill",
+    "SkillConfig",
+    "dtw_align",
+    "fit_skill",
+    "load_skill",
+    "read_demonstrations",
+    "save_skill",
+]

@@ -52,6 +52,9 @@ def add_config_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--window", type=float, default=d.window, help="DTW band half-width in samples (none)")
     p.add_argument("--w-rot", type=float, default=d.w_rot, help=f"DTW rotation weight, m^2/rad^2 ({d.w_rot})")
     p.add_argument("--init", choices=("kmeans", "time"), default=d.init, help=f"GMM initialisation ({d.init})")
+    p.add_argument("--tol", type=float, default=d.tol, help=f"EM log-likelihood gain to stop at ({d.tol:g})")
+    p.add_argument("--max-iter", type=int, default=d.max_iter, help=f"most EM iterations ({d.max_iter})")
+    p.add_argument("--reg-covar", type=float, default=d.reg_covar, help=f"GMM covariance ridge ({d.reg_covar:g})")
     p.add_argument("--seed", type=int, default=d.random_state, help=f"k-means seed ({d.random_state})")
     p.add_argument("--database-size", type=int, default=d.n_database, help=f"GMR phases ({d.n_database})")
     p.add_argument("--length-scale", type=float, default=d.length_scale, help=f"KMP length scale ({d.length_scale})")
@@ -69,6 +72,9 @@ def config_from(args: argparse.Namespace) -> SkillConfig:
         window=args.window,
         w_rot=args.w_rot,
         init=args.init,
+        tol=args.tol,
+        max_iter=args.max_iter,
+        reg_covar=args.reg_covar,
         random_state=args.seed,
         n_database=args.database_size,
         length_scale=args.length_scale,

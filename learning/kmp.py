@@ -10,8 +10,10 @@ Given a reference database ``{t_n, mu_n, Sigma_n}_{n=1..N}`` and the kernel
 with ``K`` the (N d x N d) kernel matrix ``[k(t_i, t_j) I_d]``, ``k*`` the
 (d x N d) row ``[k(t*, t_n) I_d]``, ``Sigma = blockdiag(Sigma_n)`` and ``mu`` the
 stacked means.  The thesis (Eq. 3.2) prints ``Sigma^-1``: a typo; the paper uses
-``Sigma``.  Far from the data ``k* -> 0``, so the mean tends to 0 and the
-covariance to ``(N / lambda_cov) k(t, t)``.
+``Sigma``.  The thesis' Eq. 3.3 also writes the kernel as ``exp(-l (t - t')^2)``
+(``l`` a precision) while its Fig. 4.3 behaves as if ``l`` were a length scale;
+here ``l`` is a length scale.  Far from the data ``k* -> 0``, so the mean tends to
+0 and the covariance to ``(N / lambda_cov) k(t, t)``.
 
 Derivative mode: the output is ``xi = [x, dx/dt]`` (d = 2 o) and every kernel
 block is the analytic covariance of a function and its derivative::
@@ -23,8 +25,10 @@ block is the analytic covariance of a function and its derivative::
 so ``k(t*, t*) = diag(1, 1 / l^2) (x) I_o``.
 
 Linear algebra: ``K + lambda Sigma`` is factorised once per lambda by Cholesky,
-``(K + lambda Sigma)^-1 mu`` is a Cholesky solve and the covariance uses
-triangular solves with ``L`` (no explicit inverse).  Unknowns are ordered
+``(K + lambda Sigma)^-1 mu`` is a Cholesky solve done at fit time (a mean
+prediction is then one (M x N) product), and the covariance uses triangular
+solves with ``L`` at prediction time (no explicit inverse; about
+``7 N^2 M`` multiply-adds for d = 3).  Unknowns are ordered
 dimension-major (output ``o``, then entry ``n``, then derivative order ``p``): the
 kernel part is ``I_o (x) K_t`` and the right-hand sides of output ``o`` are zero
 above block ``o``, so their triangular solves skip those rows.

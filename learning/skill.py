@@ -71,7 +71,9 @@ class Plan(NamedTuple):
     t: FloatArray  # (n,) s from the start
     positions: FloatArray  # (n, 3) m, TCP in the base frame
     quaternions: FloatArray  # (n, 4) unit, scalar-first, TCP orientation in the base frame
-    covariances: FloatArray  # (n, 6, 6) over [p (m), d (rad)], d the base-frame rotation vector about q_ref
+    # (n, 6, 6) over [p (m), d (rad)] in base-frame axes, d the rotation vector with
+    # q = exp(d) * q_base_object * q_ref (learning.frames.covariance_to_base)
+    covariances: FloatArray
 
 
 @dataclass(frozen=True, eq=False)
