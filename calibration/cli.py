@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import shutil
 import sys
 import tempfile
@@ -22,6 +23,7 @@ import numpy as np
 
 from calibration.board import parse_board
 from calibration.errors import CalibrationError
+from calibration.handeye import ALL_METHODS
 from calibration.io import check_writable, replace_dir_atomic, write_json
 
 EXIT_BAD_INPUT = 2
@@ -116,7 +118,6 @@ def cmd_intrinsics(args: argparse.Namespace) -> int:
 
 def cmd_handeye(args: argparse.Namespace) -> int:
     from calibration.corners import DetectorConfig
-    from calibration.handeye import ALL_METHODS
     from calibration.pipeline import format_handeye, handeye_overlays, run_handeye_images, run_handeye_samples
     from calibration.refine import RefineConfig
     from calibration.viz import write_png, write_recording
@@ -134,8 +135,10 @@ def cmd_handeye(args: argparse.Namespace) -> int:
     if args.samples:
         if args.images or args.robot_poses or args.camera or args.refine_intrinsics:
             raise CalibrationError("give either --samples, or --images with --robot-poses and --camera, not both")
-        run = run_handeye_samples(args.samples, methods=methods)
+        run = run_handeye_samples(args.samples, methods=methods, refine_poses_too=args.refine_poses)
     else:
+        if args.refine_poses:
+            raise CalibrationError("--refine-poses applies to --samples only (images are refined on their corners)")
         missing = [f"--{n.replace('_', '-')}" for n in ("images", "robot_poses", "camera") if not getattr(args, n)]
         if missing:
             raise CalibrationError(f"handeye from images needs {', '.join(missing)} (or use --samples samples.json)")
@@ -192,7 +195,11 @@ def _plain(obj: object) -> object:
 
 # ------------------------------------------------------------------- parser
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m calibration", description=__doc__.splitlines()[0])
+    p = argparse.ArgumentParser(
+        prog="python -m calibration",
+        description="Chessboard intrinsics and eye-to-hand calibration (camera fixed, board on the gripper). "
+        "Bad input: one-line error, exit status 2.",
+    )
     sub = p.add_subparsers(dest="command", required=True)
 
     def common(sp: argparse.ArgumentParser, square: float) -> None:
@@ -231,12 +238,17 @@ def build_parser() -> argparse.ArgumentParser:
     h.add_argument("--camera", help="camera.json from `intrinsics`")
     h.add_argument("--samples", help="samples.json: [{T_base_gripper, T_camera_board}, ...] instead of images")
     h.add_argument("--out", required=True, help="handeye.json to write")
-    h.add_argument("--methods", help=f"comma-separated subset of {','.join(('TSAI', 'PARK', '...'))} (default all)")
+    h.add_argument("--methods", help=f"comma-separated subset of {','.join(ALL_METHODS)} (default all)")
     h.add_argument("--detector", default="auto", choices=["auto", "classic", "sb"])
     h.add_argument(
         "--refine-intrinsics",
         action="store_true",
         help="also refine fx, fy, cx, cy, k1, k2, p1, p2 with the hand-eye chain (written as camera_refined)",
+    )
+    h.add_argument(
+        "--refine-poses",
+        action="store_true",
+        help="with --samples: refine the chosen answer on the pose residual too (off: it barely moves real data)",
     )
     h.add_argument("--viz", help="directory for overlays and handeye.rrd (default <out stem>_viz beside --out)")
     h.add_argument("--no-viz", action="store_true", help="write no pictures")
@@ -253,6 +265,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except CalibrationError as exc:
         print(f"calibration: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except BrokenPipeError:
+        # the reader of our stdout went away (`| head`): the outputs are already written
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 1
     except OSError as exc:
         print(f"calibration: error: {exc.strerror or exc}: {exc.filename or ''}".rstrip(": "), file=sys.stderr)
         return EXIT_BAD_INPUT

@@ -79,7 +79,7 @@ TSAI_MIN_CHORD = 0.3
 """OpenCV >= 4.10 TSAI keeps pose pairs with 2 sin(theta/2) >= this (theta >= ~17.3 deg) ..."""
 TSAI_MAX_CHORD = 1.7
 """... and <= this (theta <= ~116.4 deg), and needs at least two such pairs."""
-TSAI_SINGULAR_DEG = 150.0
+TSAI_SINGULAR_DEG = 170.0
 """Warn about TSAI when the camera's rotation in the base frame exceeds this angle (tan(theta/2) blows up at 180)."""
 
 

@@ -298,28 +298,37 @@ def run_handeye_samples(
     handeye: HandEyeConfig | None = None,
     refine: RefineConfig | None = None,
     methods: tuple[str, ...] = ALL_METHODS,
+    refine_poses_too: bool = False,
 ) -> HandEyeRun:
-    """Hand-eye calibration from measured pose pairs (samples.json): solve, then refine on pose residuals."""
+    """Hand-eye calibration from measured pose pairs (samples.json).
+
+    The answer is the method with the lowest consistency residual.  With
+    ``refine_poses_too`` it is then refined on the pose residual itself (there
+    are no corners to reproject); on the real MoveIt samples that lowers the
+    residual by hundredths of a millimetre only, so it is off by default.
+    """
     handeye, refine = handeye or HandEyeConfig(), refine or RefineConfig()
     g, c = load_samples(samples)
     solution = calibrate_hand_eye(g, c, None, handeye, methods)
     warnings = list(solution.warnings)
     pts = virtual_points(handeye.virtual_board_half)
     X0, Y0 = solution.T_base_camera, solution.T_gripper_board
-    ref = refine_poses(g, c, pts, X0, Y0, refine)
-    if ref.success and ref.rms <= ref.initial_rms + 1e-9:
-        X, Y = ref.T_base_camera, ref.T_gripper_board
-    else:
-        warnings.append(f"refinement did not improve the pose residual ({ref.message}); keeping {solution.best}")
-        X, Y = X0, Y0
+    X, Y, ref, refined = X0, Y0, None, False
+    if refine_poses_too:
+        ref = refine_poses(g, c, pts, X0, Y0, refine)
+        refined = ref.success and ref.rms <= ref.initial_rms + 1e-9
+        if refined:
+            X, Y = ref.T_base_camera, ref.T_gripper_board
+        else:
+            warnings.append(f"refinement did not improve the pose residual ({ref.message}); keeping {solution.best}")
     report = {
         "T_base_camera": X,
         "T_gripper_board": Y,
         "method": solution.best,
-        "refined": bool(X is ref.T_base_camera),
+        "refined": refined,
         "methods": _method_table(solution),
         "residuals": _residuals(g, c, X, Y, pts),
-        "refinement": ref.as_dict(),
+        "refinement": None if ref is None else ref.as_dict(),
         "refinement_change": {
             "rotation_deg": rotation_error_deg(X0[:3, :3], X[:3, :3]),
             "translation_mm": float(1000.0 * np.linalg.norm(X0[:3, 3] - X[:3, 3])),

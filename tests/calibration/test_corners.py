@@ -95,3 +95,20 @@ def test_list_images_and_read_image_errors(tmp_path: Path) -> None:
     assert list_images(tmp_path) == [bad]
     with pytest.raises(CalibrationError, match="cannot read image"):
         read_image(bad)
+
+
+def test_a_photograph_like_image_is_handled() -> None:
+    """8 MP, uneven light, sensor noise, slight defocus and JPEG compression, as an ordinary camera makes them."""
+    img, pts = flat_board()
+    H = np.diag([7.5, 7.5, 1.0]) @ PERSPECTIVE
+    view, truth = warp(img, pts, H, (3264, 2448))
+    rng = np.random.default_rng(0)
+    yy, xx = np.mgrid[0:2448, 0:3264]
+    light = 0.55 + 0.45 * np.exp(-(((xx - 1500) / 2500.0) ** 2 + ((yy - 900) / 2000.0) ** 2))
+    photo = cv2.GaussianBlur(view.astype(np.float32), (0, 0), 2.0) * light + rng.normal(0.0, 4.0, view.shape)
+    photo = np.clip(photo, 0, 255).astype(np.uint8)
+    ok, jpg = cv2.imencode(".jpg", cv2.cvtColor(photo, cv2.COLOR_GRAY2BGR), [cv2.IMWRITE_JPEG_QUALITY, 80])
+    assert ok
+    found = detect_corners(cv2.imdecode(jpg, cv2.IMREAD_COLOR), BOARD)
+    assert found is not None
+    assert np.linalg.norm(found - truth, axis=1).mean() < 0.5  # half a pixel at 8 MP

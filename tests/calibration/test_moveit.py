@@ -31,7 +31,8 @@ def within_reference(T: np.ndarray) -> tuple[float, float]:
 
 
 def test_moveit_samples_reproduce_the_reference(samples: Path) -> None:
-    run = run_handeye_samples(samples)
+    run = run_handeye_samples(samples, refine_poses_too=True)
+    assert run.report["refined"] and run.refined is not None and run.refined.rms <= run.refined.initial_rms
     rot, trans = within_reference(np.asarray(run.report["T_base_camera"]))
     assert rot < 0.5 and trans < 5.0
     assert run.report["pairs_used"] == 50
@@ -54,5 +55,8 @@ def test_moveit_samples_through_the_cli(samples: Path, tmp_path: Path) -> None:
     rot, trans = within_reference(load_handeye(out))
     assert rot < 0.5 and trans < 5.0
     report = json.loads(out.read_text())
+    assert not report["refined"] and report["method"] == min(
+        (n for n, r in report["methods"].items() if r["ok"]), key=lambda n: report["methods"][n]["residual_mm"]
+    )
     assert report["residuals"]["point_mm"] < 6.0  # real data: a few mm of robot and board-pose noise
     assert (tmp_path / "handeye_viz" / "handeye.rrd").stat().st_size > 1000
