@@ -10,7 +10,6 @@ by default beside ``--out`` as ``<out stem>_viz/``; ``--no-viz`` skips them.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import shutil
 import sys
@@ -154,7 +153,7 @@ def cmd_handeye(args: argparse.Namespace) -> int:
             progress=not args.quiet,
         )
     write_json(out, run.report, args.overwrite)
-    print(format_handeye(json.loads(json.dumps(_plain(run.report)))))
+    print(format_handeye(run.report))
     print(f"wrote {out}")
     if viz is not None:
         overlays = handeye_overlays(run) if run.corners is not None else {}
@@ -172,8 +171,8 @@ def cmd_handeye(args: argparse.Namespace) -> int:
             write_recording(
                 tmp / "handeye.rrd",
                 X,
-                run.K if run.K is not None else np.array([[500.0, 0, 320], [0, 500, 240], [0, 0, 1]]),
-                run.image_size or (640, 480),
+                run.K,
+                run.image_size,
                 run.T_base_gripper,
                 Y,
                 run.T_camera_board,
@@ -185,12 +184,6 @@ def cmd_handeye(args: argparse.Namespace) -> int:
         _write_viz_dir(viz, args.overwrite, fill)
         print(f"wrote {len(overlays)} overlays and handeye.rrd to {viz}")
     return 0
-
-
-def _plain(obj: object) -> object:
-    from calibration.io import to_jsonable
-
-    return to_jsonable(obj)
 
 
 # ------------------------------------------------------------------- parser

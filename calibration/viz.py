@@ -76,8 +76,8 @@ def _axes(rec: object, path: str, T: FloatArray, length: float) -> None:
 def write_recording(
     path: Path,
     T_base_camera: FloatArray,
-    K: FloatArray,
-    image_size: tuple[int, int],
+    K: FloatArray | None,
+    image_size: tuple[int, int] | None,
     T_base_gripper: FloatArray,
     T_gripper_board: FloatArray,
     T_camera_board: FloatArray,
@@ -89,7 +89,8 @@ def write_recording(
 
     Parameters
     ----------
-    T_base_camera : (4, 4); K : (3, 3); image_size : (w, h)
+    T_base_camera : (4, 4)
+    K : (3, 3) and image_size : (w, h), or None when unknown (pose pairs only: no pinhole is drawn)
     T_base_gripper : (n, 4, 4) robot poses; T_gripper_board : (4, 4)
     T_camera_board : (n, 4, 4) board poses measured by the camera
     board_points : (m, 3) board-frame points drawn for each view
@@ -111,11 +112,13 @@ def write_recording(
             rr.Transform3D(translation=T_base_camera[:3, 3], mat3x3=T_base_camera[:3, :3]),
             static=True,
         )
-        rec.log(
-            "base/camera/image",
-            rr.Pinhole(image_from_camera=K, resolution=list(image_size), camera_xyz=rr.ViewCoordinates.RDF),
-            static=True,
-        )
+        _axes(rec, "base/camera_axes", T_base_camera, 0.1)
+        if K is not None and image_size is not None:
+            rec.log(
+                "base/camera/image",
+                rr.Pinhole(image_from_camera=K, resolution=list(image_size), camera_xyz=rr.ViewCoordinates.RDF),
+                static=True,
+            )
         tcp = T_base_gripper[:, :3, 3]
         rec.log("base/tcp_path", rr.LineStrips3D([tcp], colors=[[200, 200, 200]]), static=True)
         for i in range(len(T_base_gripper)):
@@ -125,7 +128,7 @@ def write_recording(
             via_robot = transform_points(T_base_gripper[i] @ T_gripper_board, board_points)
             rec.log("base/board_via_camera", rr.Points3D(via_cam, colors=[[60, 200, 60]], radii=0.003))
             rec.log("base/board_via_robot", rr.Points3D(via_robot, colors=[[230, 40, 40]], radii=0.002))
-            if images is not None:
+            if images is not None and K is not None:
                 rec.log(
                     "base/camera/image", rr.Image(np.ascontiguousarray(images[i][..., ::-1])).compress(jpeg_quality=85)
                 )
