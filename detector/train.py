@@ -69,6 +69,8 @@ log = logging.getLogger("detector")
 # settings that --resume may change: they do not change the weights a run produces
 RESUME_FREE = {"train": {"workers", "threads", "stop_after_iters", "save_every_iters"}}
 
+BN_MOMENTUM = 0.03  # batch-norm running-statistics momentum once past the first 1 / 0.03 steps
+
 CSV_FIELDS = (
     "epoch",
     "iters",
@@ -139,6 +141,45 @@ def learning_rate(step: int, total: int, warmup: int, lr: float, lr_final: float
     warm = min(1.0, (step + 1) / max(warmup, 1))
     cos = lr_final + (1.0 - lr_final) * 0.5 * (1.0 + math.cos(math.pi * step / max(total, 1)))
     return lr * warm * cos
+
+
+def set_bn_momentum(model: nn.Module, step: int, base: float) -> None:
+    """Bias-corrected batch-norm statistics: momentum ``max(base, 1 / (step + 1))``.
+
+    The first steps average all batches so far, so the running statistics
+    forget their initial values (mean 0, variance 1, far from the data's) at
+    once, instead of after the ~1 / base = 30+ steps, which short runs never
+    leave; later it is the usual exponential average.
+    """
+    m = max(base, 1.0 / (step + 1))
+    for mod in model.modules():
+        if isinstance(mod, nn.BatchNorm2d):
+            mod.momentum = m
+
+
+@torch.no_grad()
+def recalibrate_bn(
+    model: YoloNet, dataset: TrainDataset, indices: list[int], batch: int, device: torch.device
+) -> YoloNet:
+    """A copy of ``model`` whose batch-norm statistics are averages over ``indices`` under its own weights.
+
+    PreciseBN (Wu & Johnson 2021): running statistics gathered while the
+    weights moved, and EMA-averaged ones, do not describe the final (EMA)
+    weights; a few forward passes with them do.  Deterministic for fixed indices.
+    """
+    calib = copy.deepcopy(model)
+    norms = [m for m in calib.modules() if isinstance(m, nn.BatchNorm2d)]
+    for m in norms:
+        m.reset_running_stats()
+        m.momentum = None  # cumulative average over the calibration batches
+    calib.train()
+    for start in range(0, len(indices), batch):
+        b = collate([dataset[i] for i in indices[start : start + batch]])
+        if b["images"] is not None:
+            calib(b["images"].to(device).float().div_(255.0).contiguous(memory_format=torch.channels_last))
+    for m in norms:
+        m.momentum = BN_MOMENTUM
+    return calib.eval()
 
 
 def warmup_iters(cfg: TrainConfig, iters_per_epoch: int) -> int:
@@ -407,10 +448,12 @@ def run_training(
     iters_this_call = 0
     last_path = out / "last.pt"
 
-    def save_last(epoch: int, it: int) -> None:
+    def save_last(epoch: int, it: int, inference: YoloNet | None = None) -> None:
+        """last.pt: the training state, and as inference weights the calibrated EMA when there is one."""
         if not dd.main:
             return
-        ckpt_out = make_checkpoint(net, ema.module.state_dict(), categories, tc.imgsz, cfgs.post, {}, run_info)
+        weights = (inference or ema.module).state_dict()
+        ckpt_out = make_checkpoint(net, weights, categories, tc.imgsz, cfgs.post, {}, run_info)
         ckpt_out["state"] = {
             "model": net.state_dict(),
             "ema": ema.module.state_dict(),
@@ -463,6 +506,7 @@ def run_training(
                 lr = learning_rate(step, total, warmup, tc.lr, tc.lr_final)
                 for g in opt.param_groups:
                     g["lr"] = lr
+                set_bn_momentum(net, step, BN_MOMENTUM)
                 for file, why in batch["skipped"]:
                     log.warning("skipped image %s: %s", file, why)
                 epoch_sums["skipped"] += len(batch["skipped"])
@@ -511,8 +555,11 @@ def run_training(
                 "skipped_images": int(epoch_sums["skipped"]),
             }
             validate = (epoch + 1) % tc.val_every == 0 or epoch + 1 == tc.epochs
+            calibrated = None
             if dd.main and validate:
-                det = Detector(copy.deepcopy(ema.module), categories, tc.imgsz, cfgs.post, dev)
+                calib_idx = [int(i) for i in order[: tc.bn_calib_images]]
+                calibrated = recalibrate_bn(ema.module, dataset, calib_idx, local, dev) if calib_idx else ema.module
+                det = Detector(copy.deepcopy(calibrated), categories, tc.imgsz, cfgs.post, dev)
                 metrics, _, _ = evaluate_split(
                     det, val_data, batch=max(local, 1), workers=tc.workers, progress=progress
                 )
@@ -520,7 +567,7 @@ def run_training(
                 if metrics["AP"] > best_ap:
                     best_ap = metrics["AP"]
                     best = make_checkpoint(
-                        net, ema.module.state_dict(), categories, tc.imgsz, cfgs.post, metrics, run_info
+                        net, calibrated.state_dict(), categories, tc.imgsz, cfgs.post, metrics, run_info
                     )
                     best["metrics"]["epoch"] = epoch + 1
                     atomic_torch_save(out / "best.pt", best)
@@ -542,7 +589,7 @@ def run_training(
                 )
                 write_metrics_csv(out / "metrics.csv", history)
                 plot_curves(out / "curves.png", history)
-            save_last(epoch + 1, 0)
+            save_last(epoch + 1, 0, calibrated)
             if dd.world > 1:
                 dist.barrier()
             if stop.raised:

@@ -1,0 +1,46 @@
+"""Fixtures of the detector tests: drawn data sets in datagen's COCO contract, one overfitted run."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import pytest
+import torch
+
+from detector.config import AugmentConfig, TrainConfig
+from detector.toyset import write_toyset
+from detector.train import Configs, run_training
+
+# One thread: on a busy 2-core machine two OpenMP threads stall each other; one leaves a core to the rest.
+torch.set_num_threads(1)
+
+NO_AUGMENT = AugmentConfig(mosaic=0.0, scale=0.0, translate=0.0, fliplr=0.0, hsv_h=0.0, hsv_s=0.0, hsv_v=0.0)
+
+
+@pytest.fixture(scope="session")
+def toy_data(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Small 128x96 images: 8 train, 4 val, 4 test; category ids 3 and 7 (not 0-based, not contiguous)."""
+    root = tmp_path_factory.mktemp("toy")
+    return write_toyset(
+        root, {"train": 8, "val": 4, "test": 4}, size=(128, 96), seed=5, category_ids=(3, 7), clamps=(1, 3)
+    )
+
+
+def tiny_configs(**train: object) -> Configs:
+    """A quick CPU run on 128x96 images."""
+    base = TrainConfig(epochs=2, batch=4, imgsz=(128, 96), workers=0, threads=1, bn_calib_images=4)
+    return Configs(train=dataclasses.replace(base, **train), augment=AugmentConfig(mosaic=1.0, close_mosaic=1))
+
+
+@pytest.fixture(scope="session")
+def overfit_run(tmp_path_factory: pytest.TempPathFactory) -> dict[str, object]:
+    """Train on 8 drawn 320x256 images until they are learnt (about a minute on one core)."""
+    root = tmp_path_factory.mktemp("overfit")
+    data = write_toyset(root / "data", {"train": 8}, size=(320, 256), seed=3)
+    configs = Configs(
+        train=TrainConfig(epochs=30, batch=4, imgsz=(320, 256), lr=0.01, workers=0, threads=1, val_every=10),
+        augment=NO_AUGMENT,
+    )
+    result = run_training(data, root / "run", configs, progress=False, val_split="train")
+    return {"data": data, "run": root / "run", "result": result}
