@@ -1,0 +1,1 @@
+"""pose: placeholder docstring (rewritten below)."""

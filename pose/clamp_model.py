@@ -1,0 +1,92 @@
+"""The clamp as the pose fit sees it: surface samples, a nearest-neighbour index and its resting poses.
+
+Built from ``datagen.assets.mesh_for("clamp", ())`` (object frame: origin at the
+centre of the base block's bottom face, x towards the taller lever block, z up,
+peg below the origin).  A *resting pose* is a rotation ``R_s`` (3, 3) and a
+height ``z_s`` (m) such that the clamp at ``[R_s, (0, 0, z_s)]`` touches the
+plane ``z = 0`` from above: the upright pose with its peg in a rail hole
+(``R_s = I``, ``z_s = 0`` on the rail top) and the statically stable poses on a
+flat table from ``trimesh.poses.compute_stable_poses`` (the loose clamps PhysX
+settles in the dataset come to rest in exactly these).
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+
+import numpy as np
+import trimesh
+from numpy.typing import NDArray
+from scipy.spatial import cKDTree
+
+from datagen.assets import mesh_for
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class RestingPose:
+    """A way the clamp can rest on a plane: rotation ``R`` (3, 3), origin height ``z`` (m), prior probability."""
+
+    name: str
+    R: FloatArray
+    z: float
+    probability: float
+    in_hole: bool = False  # upright with the peg in a rail hole (its bottom face on the rail top)
+
+
+@dataclass(frozen=True)
+class ClampModel:
+    """Surface samples (object frame) with outward normals, their k-d tree, and the resting poses."""
+
+    points: FloatArray  # (m, 3) m
+    normals: FloatArray  # (m, 3) unit
+    tree: cKDTree
+    resting: tuple[RestingPose, ...]
+    vertices: FloatArray  # (v, 3) mesh vertices, m
+
+    def footprint_axis(self, pose: RestingPose) -> float:
+        """Angle (rad) of the principal axis of the resting clamp's top view, in [0, pi)."""
+        xy = (self.points @ pose.R.T)[:, :2]
+        return principal_angle(xy)
+
+
+def principal_angle(xy: FloatArray) -> float:
+    """Angle (rad) in [0, pi) of the direction of largest spread of 2-D points (n, 2) (PCA)."""
+    d = xy - xy.mean(axis=0)
+    cov = d.T @ d / max(len(d), 1)
+    w, v = np.linalg.eigh(cov)
+    a = v[:, int(np.argmax(w))]
+    return float(np.arctan2(a[1], a[0]) % np.pi)
+
+
+def _name(R: FloatArray) -> str:
+    """Which object axis points down, e.g. ``-y`` or ``+x+z``, for reports."""
+    down = R.T @ np.array([0.0, 0.0, -1.0])
+    parts = [f"{'+' if v > 0 else '-'}{ax}" for ax, v in zip("xyz", down) if abs(v) > 0.3]
+    return "down" + "".join(parts)
+
+
+@functools.lru_cache(maxsize=4)
+def clamp_model(n_points: int = 6000, seed: int = 0, min_probability: float = 0.0) -> ClampModel:
+    """The clamp model with ``n_points`` seeded surface samples and the resting poses above ``min_probability``."""
+    mesh: trimesh.Trimesh = mesh_for("clamp", ())
+    pts, faces = trimesh.sample.sample_surface_even(mesh, n_points, seed=seed)
+    normals = mesh.face_normals[faces]
+    transforms, probs = trimesh.poses.compute_stable_poses(mesh)
+    resting = [RestingPose("upright_in_hole", np.eye(3), 0.0, 1.0, in_hole=True)]
+    for T, p in zip(transforms, probs):
+        if p < min_probability:
+            continue
+        R = np.asarray(T[:3, :3], dtype=np.float64)
+        # keep the origin above (0, 0): only the rotation and the height matter, yaw is searched
+        z = float(-(np.asarray(mesh.vertices) @ R.T)[:, 2].min())
+        resting.append(RestingPose(_name(R), R, z, float(p)))
+    return ClampModel(
+        np.asarray(pts, dtype=np.float64),
+        np.asarray(normals, dtype=np.float64),
+        cKDTree(pts),
+        tuple(resting),
+        np.asarray(mesh.vertices, dtype=np.float64),
+    )

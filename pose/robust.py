@@ -1,0 +1,245 @@
+"""The robust method: the clamp's own depth points, a model of its shape and of what it rests on.
+
+For one detection:
+
+1. the depth pixels in the box (or mask), back-projected into the base frame;
+2. drop the support: the known table and rails (``datagen.workcell``) or the
+   RANSAC planes when the table height is not trusted, and anything higher than
+   a clamp above it;
+3. keep the largest connected cluster (neighbour radius of a few pixel
+   footprints): neighbours and distractors cut by the box fall away;
+4. resting-pose hypotheses (:mod:`pose.clamp_model`): upright in a rail hole
+   for ``clamp_on_rail``, the stable poses on the table for ``clamp_off_rail``;
+   yaw candidates from the principal axis of the points' top view (PCA), and
+   for the upright clamp the 180 degree ambiguity is resolved by the height
+   profile (the lever end stands 5 mm higher than the knob end);
+5. the near-surface correction: the camera sees only the near side, so the
+   robust centre of the points (trimmed mean) is matched to the centre of the
+   *camera-facing* model surface, not of the whole clamp:
+   ``t = c_points - c_visible(R)``;
+6. optional ICP against the clamp mesh (:mod:`pose.icp`, 3 degrees of freedom
+   on the support plane) from every hypothesis, and the best fit wins by
+   ``score = mean(min(d_i, truncate)) + free_space_weight * see_through``, where
+   ``see_through`` is the fraction of the model's visible pixels at which the
+   camera measured something farther away (it sees through the hypothesis).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from geometry.transforms import invert_transform, transform_points
+from pose.clamp_model import ClampModel, RestingPose, clamp_model, principal_angle
+from pose.config import FitConfig, RobustConfig
+from pose.icp import Camera, Fit, evaluate_fit, icp, pose_matrix, visible_samples
+from pose.points import box_points, cluster_labels, largest_cluster, pixel_box
+from pose.records import DepthView, Detection, ObjectPose, Skipped
+from pose.support import (
+    RAIL_PLANE,
+    TABLE_PLANE,
+    Plane,
+    fit_planes,
+    known_support_height,
+    known_support_mask,
+    plane_support_mask,
+    plane_under,
+)
+
+FloatArray = NDArray[np.float64]
+
+ON_RAIL, OFF_RAIL = 1, 2
+"""Dataset category ids (datagen.scene.CATEGORIES) that choose the resting-pose hypotheses."""
+
+
+def trimmed_centre(points: FloatArray, keep: float = 0.8) -> FloatArray:
+    """Mean of the ``keep`` fraction of points (n, d) closest to their per-axis median; (d,)."""
+    med = np.median(points, axis=0)
+    d = np.linalg.norm(points - med, axis=1)
+    sel = d <= np.quantile(d, keep)
+    return np.asarray(points[sel].mean(axis=0), dtype=np.float64)
+
+
+def height_profile_sign(points: FloatArray, axis_angle: float) -> float:
+    """Sign of cov(s, z) for points (n, 3) with ``s`` their coordinate along the axis at ``axis_angle`` (rad).
+
+    Positive when the points rise towards +axis: for an upright clamp that is where the lever is (+x).
+    """
+    u = np.array([np.cos(axis_angle), np.sin(axis_angle)])
+    s = (points[:, :2] - points[:, :2].mean(axis=0)) @ u
+    return float(np.sign(np.sum(s * (points[:, 2] - points[:, 2].mean()))) or 1.0)
+
+
+def hypotheses_for(category_id: int, model: ClampModel) -> list[RestingPose]:
+    """Resting poses to try: in a hole for on-rail clamps, on the table for off-rail ones, all otherwise."""
+    if category_id == ON_RAIL:
+        return [r for r in model.resting if r.in_hole]
+    if category_id == OFF_RAIL:
+        return [r for r in model.resting if not r.in_hole]
+    return list(model.resting)
+
+
+def near_surface_start(
+    P: FloatArray, model: ClampModel, resting: RestingPose, theta: float, cam: Camera, rounds: int = 2
+) -> FloatArray:
+    """Origin x, y (2,) that centres the *visible* model surface on the points' robust centre.
+
+    ``t = c_points - c_visible(R, t)``, iterated ``rounds`` times because what is visible
+    depends (a little) on where the clamp stands.
+    """
+    centre = trimmed_centre(P)[:2]
+    t = centre.copy()
+    for _ in range(rounds):
+        T = pose_matrix(resting, theta, t)
+        vis, _ = visible_samples(model, T, cam, None, 0.0)
+        pts = model.points[vis] if vis.sum() >= 3 else model.points
+        t = centre - (pts @ T[:3, :3].T)[:, :2].mean(axis=0)
+    return t
+
+
+def fit_score(fit: Fit, cfg: FitConfig) -> float:
+    """``mean(min(d_i, truncate)) + free_space_weight * see_through`` (m): lower is better."""
+    return float(np.mean(np.minimum(fit.distances, cfg.truncate))) + cfg.free_space_weight * fit.see_through
+
+
+def uncertainty(fit: Fit, P: FloatArray, model: ClampModel) -> tuple[FloatArray, float, float]:
+    """Origin std (3,) in the support frame (m), yaw std (rad) and weighted RMS point-to-model distance (m).
+
+    x, y and yaw from the fit's Gauss-Newton covariance; z (fixed by the resting pose on a
+    known plane) from the weighted RMS of the points' height residuals over ``sqrt(sum w)``.
+    """
+    w = fit.weights
+    sw = max(float(w.sum()), 1.0)
+    rms = float(np.sqrt(np.sum(w * fit.distances**2) / sw))
+    var = np.diag(fit.covariance)
+    std_z = rms / np.sqrt(sw)
+    return np.sqrt(np.array([var[0], var[1], std_z**2])), float(np.sqrt(var[2])), rms
+
+
+def object_points(
+    det: Detection, view: DepthView, cfg: RobustConfig
+) -> tuple[FloatArray, NDArray[np.intp], list[Plane]] | str:
+    """Steps 1-3: base-frame points (n, 3) of the clamp, their (row, col) (n, 2), the RANSAC planes; or why none."""
+    sup, clu = cfg.support, cfg.cluster
+    box = pixel_box(det.bbox_xyxy, view.width, view.height, clu.box_pad_px)
+    pts, pix = box_points(view.depth, view.K, view.T_base_camera, box, det.mask)
+    if len(pts) == 0:
+        return "no valid depth reading inside the box"
+    planes: list[Plane] = []
+    if sup.table == "known":
+        on_support = known_support_mask(pts, sup)
+        height = pts[:, 2] - known_support_height(pts[:, :2], sup.rail_grow)
+    else:
+        w, h = det.bbox_xyxy[2] - det.bbox_xyxy[0], det.bbox_xyxy[3] - det.bbox_xyxy[1]
+        grow = sup.ransac_window * max(w, h)
+        wbox = pixel_box(det.bbox_xyxy + np.array([-grow, -grow, grow, grow]), view.width, view.height)
+        wpts, _ = box_points(view.depth, view.K, view.T_base_camera, wbox)
+        planes = fit_planes(wpts, sup)
+        if not planes:
+            return "no support plane found around the box (RANSAC, table height unknown)"
+        on_support = plane_support_mask(pts, planes, sup)
+        height = min(planes, key=lambda p: p.offset).height(pts)
+    keep = ~on_support & (height < sup.max_height)
+    pts, pix = pts[keep], pix[keep]
+    if len(pts) < clu.min_points:
+        return f"only {len(pts)} depth points above the support surface (need {clu.min_points})"
+    ranges = transform_points(view.T_camera_base, pts)[:, 2]
+    main = largest_cluster(cluster_labels(pix, ranges, clu))
+    pts, pix = pts[main], pix[main]
+    if len(pts) < clu.min_points:
+        return f"only {len(pts)} connected object points in the box (need {clu.min_points})"
+    return pts, pix, planes
+
+
+def _known_plane(centre: FloatArray) -> Plane:
+    """The known table or rail top under a point (3,)."""
+    z = float(known_support_height(centre[None, :2])[0])
+    return RAIL_PLANE if z > TABLE_PLANE.offset else TABLE_PLANE
+
+
+def estimate_robust(
+    det: Detection, index: int, view: DepthView, cfg: RobustConfig, method: str
+) -> ObjectPose | Skipped:
+    """Pose of one detection with the robust method (see the module docstring), or why there is none."""
+    sup, fcfg = cfg.support, cfg.fit
+    found = object_points(det, view, cfg)
+    if isinstance(found, str):
+        return Skipped(index, found)
+    pts, pix, planes = found
+
+    # 4. hypotheses, each on its support plane
+    model = clamp_model(fcfg.model_points, fcfg.seed, fcfg.min_stable_probability)
+    centre = trimmed_centre(pts)
+    kw: dict[str, Any] = {
+        "huber": fcfg.huber,
+        "trim": fcfg.trim,
+        "beta": fcfg.beta,
+        "see_through_tolerance": fcfg.free_space_tolerance,
+    }
+    starts: list[tuple[float, Fit, FloatArray, FloatArray, Camera]] = []  # score, fit, T_base_support, P, camera
+    for resting in hypotheses_for(det.category_id, model):
+        if sup.table == "known":
+            plane = RAIL_PLANE if resting.in_hole else _known_plane(centre)
+        else:
+            under = plane_under(pts, planes, sup)
+            if under is None:
+                continue
+            plane = under
+        T_base_support = plane.frame(centre)
+        P = transform_points(invert_transform(T_base_support), pts)
+        cam = Camera(view.K, view.width, view.height, view.T_camera_base @ T_base_support)
+        axis = principal_angle(P[:, :2])
+        if resting.in_hole and not fcfg.icp:
+            # 5. the lever end is higher: the x axis points where the points rise
+            thetas = [axis if height_profile_sign(P, axis) > 0 else axis + np.pi]
+        else:
+            alpha = axis - model.footprint_axis(resting)
+            thetas = [alpha + 2.0 * np.pi * k / fcfg.yaw_offsets for k in range(fcfg.yaw_offsets)]
+        for theta in thetas:
+            t = near_surface_start(P, model, resting, theta, cam)
+            fit = evaluate_fit(P, model, resting, theta, t, cam, view.depth, **kw)
+            starts.append((fit_score(fit, fcfg), fit, T_base_support, P, cam))
+    if not starts:
+        return Skipped(index, "no fitted support plane lies under the object points (RANSAC)")
+
+    # 6. ICP from the most promising starts, then the best fit wins
+    starts.sort(key=lambda s: s[0])
+    ranked = starts[:2]
+    if fcfg.icp:
+        coarse = []
+        for _, f, Tb, P, cam in starts[: fcfg.coarse_keep]:
+            f = icp(P, model, f.resting, f.theta, f.t, cam, view.depth, fcfg.coarse_iterations, **kw)
+            coarse.append((fit_score(f, fcfg), f, Tb, P, cam))
+        coarse.sort(key=lambda s: s[0])
+        ranked = []
+        for _, f, Tb, P, cam in coarse[: fcfg.keep]:
+            f = icp(P, model, f.resting, f.theta, f.t, cam, view.depth, fcfg.fine_iterations, **kw)
+            ranked.append((fit_score(f, fcfg), f, Tb, P, cam))
+        ranked.sort(key=lambda s: s[0])
+    best_score, fit, T_base_support, P, _ = ranked[0]
+    second = ranked[1][0] if len(ranked) > 1 else float("inf")
+
+    std_s, yaw_std, rms = uncertainty(fit, P, model)
+    std_base = np.sqrt((T_base_support[:3, :3] ** 2) @ std_s**2)
+    return ObjectPose(
+        T_base_object=T_base_support @ fit.matrix(),
+        category_id=det.category_id,
+        score=det.score,
+        n_points=int(len(pts)),
+        position_std=std_base,
+        yaw_std=yaw_std,
+        has_yaw=True,
+        method=method,
+        bbox_xyxy=np.asarray(det.bbox_xyxy, dtype=np.float64),
+        detection_index=index,
+        residual=rms,
+        info={
+            "resting_pose": fit.resting.name,
+            "support_z": float(T_base_support[2, 3]),
+            "fit_score": float(best_score),
+            "runner_up_score": float(second),
+        },
+        pixels=pix,
+    )
