@@ -161,7 +161,7 @@ def cmd_train(a: argparse.Namespace) -> int:
         device=a.device,
         progress=not a.no_progress,
     )
-    if not result["stopped"]:
+    if not result["stopped"] and result["main"]:
         best = result["best"]
         log.info(
             "done: best val AP %.4f AP50 %.4f (epoch %s) -> %s",

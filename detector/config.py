@@ -14,6 +14,7 @@ batch 16, about 60 epochs.
 from __future__ import annotations
 
 import dataclasses
+import re
 from dataclasses import dataclass, fields
 from typing import Any
 
@@ -172,13 +173,8 @@ def config_from_dict(cls: type, data: dict[str, Any]) -> Any:
 
 def parse_imgsz(text: str) -> tuple[int, int]:
     """``"640"`` -> (640, 640); ``"640x480"`` or ``"640,480"`` -> (640, 480) as (width, height)."""
-    parts = [p for p in text.replace("x", ",").split(",") if p.strip()]
-    try:
-        vals = [int(p) for p in parts]
-    except ValueError:
-        raise DetectorError(f"--imgsz: expected WIDTH or WIDTHxHEIGHT in pixels, got {text!r}") from None
-    if len(vals) == 1:
-        vals = vals * 2
-    if len(vals) != 2 or min(vals) <= 0:
+    match = re.fullmatch(r"\s*(\d+)\s*(?:[x,]\s*(\d+)\s*)?", text)
+    if not match or int(match.group(1)) == 0 or (match.group(2) is not None and int(match.group(2)) == 0):
         raise DetectorError(f"--imgsz: expected WIDTH or WIDTHxHEIGHT in pixels, got {text!r}")
-    return vals[0], vals[1]
+    w = int(match.group(1))
+    return w, int(match.group(2)) if match.group(2) is not None else w

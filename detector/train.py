@@ -537,7 +537,8 @@ def run_training(
                     save_last(epoch, done)
                 if stopping and done < ipe:
                     bar.close()
-                    log.info("stopped at epoch %d, iteration %d/%d; --resume continues", epoch + 1, done, ipe)
+                    if dd.main:
+                        log.info("stopped at epoch %d, iteration %d/%d; --resume continues", epoch + 1, done, ipe)
                     return {"stopped": True, "epoch": epoch, "iter": done}
             bar.close()
             epoch_sums["time"] += time.perf_counter() - tick
@@ -593,7 +594,8 @@ def run_training(
             if dd.world > 1:
                 dist.barrier()
             if stop.raised:
-                log.info("stopped after epoch %d; --resume continues", epoch + 1)
+                if dd.main:
+                    log.info("stopped after epoch %d; --resume continues", epoch + 1)
                 return {"stopped": True, "epoch": epoch + 1, "iter": 0}
     finally:
         stop.restore()
@@ -603,7 +605,9 @@ def run_training(
             out / "best.pt", make_checkpoint(net, ema.module.state_dict(), categories, tc.imgsz, cfgs.post)
         )
     best_metrics = load_checkpoint(out / "best.pt")["metrics"] if dd.main else {}
-    return {"stopped": False, "best": best_metrics, "history": history}
+    if dd.world > 1:
+        dist.destroy_process_group()
+    return {"stopped": False, "best": best_metrics, "history": history, "main": dd.main}
 
 
 def _dataset_summary(data: Path) -> Any:

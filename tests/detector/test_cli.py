@@ -1,0 +1,135 @@
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from detector.__main__ import main
+from detector.data import read_image
+from detector.inference import Detector
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def one_line_error(capsys, code: int) -> str:
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1, err
+    return err[0]
+
+
+def test_usage_errors_are_one_line_with_status_2(toy_data: Path, tmp_path: Path, capsys) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main(["train", "--out", str(tmp_path)])
+    assert "--data" in one_line_error(capsys, exc.value.code)
+    assert "does not exist" in one_line_error(
+        capsys, main(["train", "--data", str(tmp_path / "no"), "--out", str(tmp_path / "r")])
+    )
+    msg = one_line_error(
+        capsys, main(["train", "--data", str(toy_data), "--out", str(tmp_path / "r"), "--imgsz", "64x4x"])
+    )
+    assert "--imgsz" in msg
+    msg = one_line_error(
+        capsys, main(["train", "--data", str(toy_data), "--out", str(tmp_path / "r"), "--set", "model.depth=3"])
+    )
+    assert "unknown setting 'depth'" in msg
+    msg = one_line_error(
+        capsys, main(["train", "--data", str(toy_data), "--out", str(tmp_path / "r"), "--set", "train.lr=fast"])
+    )
+    assert "expected a float" in msg
+    assert "either --data" in one_line_error(capsys, main(["predict", "--weights", "w.pt"]))
+    assert "does not exist" in one_line_error(
+        capsys, main(["export", "--weights", str(tmp_path / "w.pt"), "--out", str(tmp_path / "m.onnx")])
+    )
+
+
+def test_train_cli_runs_and_refuses_to_clobber(toy_data: Path, tmp_path: Path, capsys) -> None:
+    args = ["train", "--data", str(toy_data), "--out", str(tmp_path / "run"), "--epochs", "1", "--batch", "4"]
+    args += [
+        "--imgsz",
+        "128x96",
+        "--workers",
+        "0",
+        "--threads",
+        "1",
+        "--no-progress",
+        "--set",
+        "train.bn_calib_images=4",
+    ]
+    assert main(args) == 0
+    saved = json.loads((tmp_path / "run" / "args.json").read_text())
+    assert saved["configs"]["train"]["imgsz"] == [128, 96] and saved["configs"]["train"]["epochs"] == 1
+    assert saved["categories"][1] == {"id": 7, "name": "clamp_off_rail"}
+    capsys.readouterr()
+    assert "already holds a training run" in one_line_error(capsys, main(args))
+    resume = ["train", "--data", str(toy_data), "--out", str(tmp_path / "run"), "--resume"]
+    assert "differs from the saved 1" in one_line_error(capsys, main([*resume, "--epochs", "2"]))
+    assert "exclude each other" in one_line_error(capsys, main([*resume, "--overwrite"]))
+
+
+@pytest.mark.slow
+def test_predict_images_prints_draws_and_matches_the_api(overfit_run: dict, tmp_path: Path, capsys) -> None:
+    weights = str(overfit_run["run"] / "best.pt")
+    images = sorted((overfit_run["data"] / "images" / "train").glob("*.png"))[:2]
+    grey = tmp_path / "grey.png"
+    cv2.imwrite(str(grey), cv2.cvtColor(cv2.imread(str(images[0])), cv2.COLOR_BGR2GRAY))
+    code = main(
+        [
+            "predict",
+            "--weights",
+            weights,
+            *map(str, images),
+            str(grey),
+            str(tmp_path / "missing.png"),
+            "--draw",
+            str(tmp_path / "drawn"),
+        ]
+    )
+    out, err = capsys.readouterr()
+    assert code == 0 and "1 of 4 images skipped" in err
+    lines = [ln.split("\t") for ln in out.strip().splitlines()]
+    det = Detector.load(weights)
+    expected = det.detect(read_image(images[0]))
+    mine = [ln for ln in lines if ln[0] == str(images[0])]
+    assert len(mine) == len(expected) > 0
+    for ln, (box, score, cid) in zip(mine, expected):
+        np.testing.assert_allclose([float(v) for v in ln[1].split()], box, atol=0.06)
+        assert float(ln[2]) == pytest.approx(score, abs=6e-4) and int(ln[3]) == cid
+    assert any(ln[0] == str(grey) for ln in lines)  # greyscale files are handled
+    drawn = cv2.imread(str(tmp_path / "drawn" / f"{images[0].stem}.png"))
+    assert drawn.shape == (256, 320, 3) and not (drawn == cv2.imread(str(images[0]))).all()
+    code = main(["predict", "--weights", weights, str(images[0]), "--out", str(tmp_path / "d.json")])
+    saved = json.loads((tmp_path / "d.json").read_text())
+    assert code == 0 and len(saved[0]["detections"]) == len(expected)
+    assert {"bbox_xyxy", "score", "category_id", "category"} == set(saved[0]["detections"][0])
+    capsys.readouterr()
+    code = main(["predict", "--weights", weights, str(images[0]), "--out", str(tmp_path / "d.json")])
+    assert "--overwrite" in one_line_error(capsys, code)
+
+
+def test_python_dash_m_reports_bad_weights_in_one_line(tmp_path: Path) -> None:
+    (tmp_path / "w.pt").write_text("not a checkpoint")
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "detector",
+            "export",
+            "--weights",
+            str(tmp_path / "w.pt"),
+            "--out",
+            str(tmp_path / "m.onnx"),
+        ],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode == 2
+    what = f"{tmp_path / 'w.pt'} is not a readable tidybot-detector/1 checkpoint (UnpicklingError)"
+    assert proc.stderr.strip().splitlines() == [f"python -m detector export: error: {what}"]
+    assert not (tmp_path / "m.onnx").exists()

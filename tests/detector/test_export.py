@@ -1,0 +1,49 @@
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import onnx
+import pytest
+import torch
+
+from detector.checkpoint import load_checkpoint, make_checkpoint, net_from_checkpoint
+from detector.config import DetectorError, ModelConfig, PostprocessConfig
+from detector.data import Category
+from detector.export import export_onnx, onnx_session
+from detector.model import DecodedNet, YoloNet
+
+
+def check_parity(weights: Path, out: Path, imgsz: tuple[int, int]) -> float:
+    """Independent check: onnxruntime vs the unfused PyTorch network on a batch of 3 new inputs."""
+    report = export_onnx(weights, out, imgsz)
+    assert report["max_abs_diff_boxes"] <= 1e-4 and report["max_abs_diff_scores"] <= 1e-4
+    net = net_from_checkpoint(load_checkpoint(weights), str(weights)).eval()
+    x = torch.from_numpy(np.random.default_rng(3).uniform(0, 1, (3, 3, imgsz[1], imgsz[0])).astype(np.float32))
+    with torch.no_grad():
+        ref_boxes, ref_scores = DecodedNet(net, imgsz[1], imgsz[0], normalized=True)(x)
+    boxes, scores = onnx_session(str(out)).run(None, {"images": x.numpy()})
+    assert boxes.shape == (3, ref_boxes.shape[1], 4) and scores.shape == (3, ref_boxes.shape[1], 2)
+    diff = max(np.abs(boxes - ref_boxes.numpy()).max(), np.abs(scores - ref_scores.numpy()).max())
+    assert diff <= 1e-4
+    return float(diff)
+
+
+def test_onnx_matches_pytorch_and_carries_the_class_list(tmp_path: Path) -> None:
+    torch.manual_seed(0)
+    net = YoloNet(ModelConfig(), 2)
+    cats = (Category(3, "clamp_on_rail"), Category(7, "clamp_off_rail"))
+    torch.save(make_checkpoint(net, net.state_dict(), cats, (128, 96), PostprocessConfig()), tmp_path / "w.pt")
+    check_parity(tmp_path / "w.pt", tmp_path / "m.onnx", (128, 96))
+    meta = {p.key: p.value for p in onnx.load(str(tmp_path / "m.onnx")).metadata_props}
+    assert json.loads(meta["categories"]) == [{"id": 3, "name": "clamp_on_rail"}, {"id": 7, "name": "clamp_off_rail"}]
+    assert json.loads(meta["imgsz"]) == [128, 96]
+    with pytest.raises(DetectorError, match="multiples of 32"):
+        export_onnx(tmp_path / "w.pt", tmp_path / "bad.onnx", (100, 96))
+    assert not (tmp_path / "bad.onnx").exists()
+
+
+@pytest.mark.slow
+def test_trained_weights_export_within_tolerance_at_640x480(overfit_run: dict, tmp_path: Path) -> None:
+    check_parity(overfit_run["run"] / "best.pt", tmp_path / "m.onnx", (640, 480))
