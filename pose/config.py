@@ -48,7 +48,7 @@ class FitConfig:
     truncate: float = 0.006  # point-to-model distances are truncated here in the fit score, m
     free_space_weight: float = 0.02  # score penalty per unit fraction of model pixels that see through, m
     free_space_tolerance: float = 0.006  # observed depth this far behind the model surface sees through it, m
-    model_points: int = 6000  # surface samples of the clamp mesh
+    model_points: int = 3000  # surface samples of the clamp mesh
     seed: int = 0  # surface sampling seed
 
 
@@ -65,5 +65,6 @@ class RobustConfig:
 class GraspConfig:
     """Top-down grasp of a clamp by the Panda hand; see :mod:`pose.grasp`."""
 
-    grasp_height: float = 0.004  # TCP above the clamp's bottom face, m (fingers pinch the base block)
+    grasp_height: float = 0.011  # grasp point above the clamp's bottom face (object z), m
+    fingertip_clearance: float = 0.004  # fingertips stay this far above the support surface, m
     approach_height: float = 0.08  # pre-grasp TCP this far above the grasp pose along base z, m

@@ -58,6 +58,7 @@ class Frame:
     K: FloatArray
     T_base_camera: FloatArray
     labels: tuple[GroundTruth, ...] = field(default=())
+    view: str = "sampled"  # workstation (the fixed, calibrated camera) or sampled
 
     def rgb(self) -> NDArray[np.uint8]:
         """Colour image (H, W, 3) uint8."""
@@ -135,6 +136,7 @@ def load_split(root: str | Path, split: str) -> Split:
                 _matrix(im["K"], (3, 3), f"image {im['id']} K"),
                 _matrix(im["T_world_camera"], (4, 4), f"image {im['id']} T_world_camera"),
                 tuple(by_image.get(int(im["id"]), [])),
+                str(im.get("view", "sampled")),
             )
             for im in coco["images"]
         )

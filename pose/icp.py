@@ -104,17 +104,21 @@ def visible_samples(
     vis[:] = False
     if len(idx) == 0:
         return vis, 1.0
-    flat = uv[:, 1] * cam.width + uv[:, 0]
+    # z-buffer over the bounding rectangle of the projected samples
+    lo = uv.min(axis=0)
+    span = uv.max(axis=0) - lo + 1
+    flat = (uv[:, 1] - lo[1]) * span[0] + (uv[:, 0] - lo[0])
     z = pts[idx, 2]
-    uniq, inv = np.unique(flat, return_inverse=True)
-    zmin = np.full(len(uniq), np.inf)
-    np.minimum.at(zmin, inv, z)
-    vis[idx[z <= zmin[inv] + 0.002]] = True
+    zbuf = np.full(int(span[0] * span[1]), np.inf)
+    np.minimum.at(zbuf, flat, z)
+    vis[idx[z <= zbuf[flat] + 0.002]] = True
     frac = 0.0
     if depth is not None:
-        d = depth.reshape(-1)[uniq]
+        hit = np.flatnonzero(np.isfinite(zbuf))
+        rows, cols = hit // span[0] + lo[1], hit % span[0] + lo[0]
+        d = depth[rows, cols]
         valid = d > 0
-        frac = float(np.mean(d[valid] > zmin[valid] + tolerance)) if np.any(valid) else 0.0
+        frac = float(np.mean(d[valid] > zbuf[hit][valid] + tolerance)) if np.any(valid) else 0.0
     return vis, frac
 
 

@@ -82,7 +82,7 @@ def hypotheses_for(category_id: int, model: ClampModel) -> list[RestingPose]:
 
 
 def near_surface_start(
-    P: FloatArray, model: ClampModel, resting: RestingPose, theta: float, cam: Camera, rounds: int = 2
+    P: FloatArray, model: ClampModel, resting: RestingPose, theta: float, cam: Camera, rounds: int = 1
 ) -> FloatArray:
     """Origin x, y (2,) that centres the *visible* model surface on the points' robust centre.
 

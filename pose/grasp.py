@@ -1,0 +1,101 @@
+"""Top-down grasps of a clamp by the Panda hand, for the demo.
+
+Frames
+------
+base
+    The robot base frame = world frame, z up (metres).
+object
+    The clamp frame of :class:`~pose.records.ObjectPose` (origin at the centre of the
+    base block's bottom face, x towards the lever, y across the 20 mm width, z up).
+tcp
+    ``panda_grasptarget`` (``datagen.robot.TCP_LINK``): between the fingertips, z out of
+    the hand, the fingers close along y.
+
+The grasp ``T_base_tcp`` has
+
+- ``z_tcp = -z_base`` (straight down);
+- ``y_tcp`` horizontal and across the clamp: ``Rz(yaw) e_y`` from the clamp's heading
+  ``yaw`` (for a clamp standing on its end, whose x axis is vertical, the horizontal
+  part of its y axis); of the two opposite choices (the hand is symmetric under a half
+  turn about ``z_tcp``) the one whose ``x_tcp`` heading is closest to ``reference_yaw``,
+  by default the heading of the TCP in the robot's home pose, so the wrist turns least;
+- ``x_tcp = y_tcp x z_tcp``;
+- the origin above the centre of the clamp's base block, at height
+  ``max(c_z, support_z + FINGERTIP_REACH + fingertip_clearance)``, where
+  ``c = T_base_object (0, 0, grasp_height)`` is the grasp point (default 11 mm above the
+  bottom face of an upright clamp, so that the pads pinch the top of the 8 mm base block
+  and the lever and knob above it), and the fingertips, which reach
+  ``FINGERTIP_REACH`` = 7.2 mm beyond the TCP (Panda finger collision meshes), stay
+  ``fingertip_clearance`` above the table or rail the clamp rests on.
+
+``approach_pose`` is the same orientation ``approach_height`` higher along base z: the
+hand descends straight down from it to the grasp.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from datagen import robot
+from datagen import workcell as wc
+from geometry.transforms import check_transform, transform_points, yaw_of
+from pose.config import GraspConfig
+from pose.records import ObjectPose
+
+FloatArray = NDArray[np.float64]
+
+FINGERTIP_REACH = 0.0072
+"""How far the Panda fingertips reach beyond the TCP along its z axis (m), from the finger collision meshes."""
+HOME_TCP_YAW = yaw_of(robot.tcp_pose(robot.HOME_QPOS))
+"""Heading of the TCP x axis in the home pose (rad)."""
+
+
+def grasp_frame(yaw_across: FloatArray, position: FloatArray, reference_yaw: float) -> FloatArray:
+    """``T_base_tcp`` (4, 4) pointing down at ``position`` (3,) with fingers closing along ``yaw_across`` (2,)."""
+    y = np.array([yaw_across[0], yaw_across[1], 0.0])
+    y /= np.linalg.norm(y)
+    z = np.array([0.0, 0.0, -1.0])
+    x = np.cross(y, z)
+    # half-turn symmetry of the hand: keep the x heading nearest the reference
+    if np.cos(np.arctan2(x[1], x[0]) - reference_yaw) < 0:
+        x, y = -x, -y
+    T = np.eye(4)
+    T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = x, y, z, position
+    return T
+
+
+def grasp_pose(obj: ObjectPose, config: GraspConfig | None = None, reference_yaw: float = HOME_TCP_YAW) -> FloatArray:
+    """``T_base_tcp`` (4, 4) of a top-down grasp of the clamp; see the module docstring.
+
+    Raises
+    ------
+    ValueError
+        If the pose has no orientation (the box-centre baseline) or is not rigid.
+    """
+    cfg = config or GraspConfig()
+    if not obj.has_yaw:
+        raise ValueError(f"grasp_pose: the {obj.method!r} pose has no orientation; use the robust method")
+    T = check_transform(obj.T_base_object, "T_base_object")
+    R = T[:3, :3]
+    x_h = R[:2, 0]
+    across = np.array([-x_h[1], x_h[0]]) if np.linalg.norm(x_h) > 0.5 else R[:2, 1]
+    if np.linalg.norm(across) < 1e-6:
+        across = np.array([0.0, 1.0])
+    c = transform_points(T, np.array([0.0, 0.0, cfg.grasp_height]))
+    support_z = float(obj.info.get("support_z", T[2, 3]))
+    centre = transform_points(
+        T, np.array([0.0, 0.0, 0.5 * wc.CLAMP_BASE_HEIGHT])
+    )  # the hand closes over the base block
+    z = max(float(c[2]), support_z + FINGERTIP_REACH + cfg.fingertip_clearance)
+    return grasp_frame(across, np.array([centre[0], centre[1], z]), reference_yaw)
+
+
+def approach_pose(
+    obj: ObjectPose, config: GraspConfig | None = None, reference_yaw: float = HOME_TCP_YAW
+) -> FloatArray:
+    """``T_base_tcp`` (4, 4) of the pre-grasp: the grasp raised by ``approach_height`` along base z."""
+    cfg = config or GraspConfig()
+    T = grasp_pose(obj, cfg, reference_yaw)
+    T[2, 3] += cfg.approach_height
+    return T

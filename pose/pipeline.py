@@ -1,0 +1,89 @@
+"""Running the methods over a dataset split: boxes from labels or detector, camera from labels or calibration.
+
+This is the loop behind ``python -m pose estimate`` and ``python -m pose eval``; it
+reads each image once and gives every method the same boxes.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from pose.config import RobustConfig
+from pose.dataset import Frame, Split
+from pose.errors import PoseError
+from pose.estimate import estimate_detailed
+from pose.records import Detection, ObjectPose, Skipped
+
+FloatArray = NDArray[np.float64]
+
+
+def load_detector(weights: str | Path) -> Any:
+    """``detector.Detector`` loaded from ``weights``; PoseError when the package or the file is missing or bad."""
+    path = Path(weights)
+    try:
+        from detector import Detector
+    except ImportError as exc:
+        raise PoseError(f"--weights needs the detector package (detector/), which cannot be imported: {exc}") from None
+    if not path.is_file():
+        raise PoseError(
+            f"detector weights {path} not found (train them with `make train-detector`; "
+            "shipped weights live in assets/detector/)"
+        )
+    try:
+        return Detector.load(path)
+    except (ValueError, OSError, RuntimeError, KeyError) as exc:
+        raise PoseError(f"cannot load detector weights {path}: {exc}") from None
+
+
+def truth_detections(frame: Frame, masks: bool = False) -> list[Detection]:
+    """One detection per labelled clamp: its COCO box, score 1, its category (and visible mask)."""
+    return [Detection(g.bbox_xyxy, 1.0, g.category_id, g.mask() if masks else None) for g in frame.labels]
+
+
+def detector_detections(detector: Any, rgb: NDArray[np.uint8]) -> list[Detection]:
+    """The detector's boxes ``(bbox_xyxy, score, category_id)`` as :class:`Detection` records."""
+    return [Detection(np.asarray(b, dtype=np.float64), float(s), int(c)) for b, s, c in detector.detect(rgb)]
+
+
+@dataclass(frozen=True)
+class FrameResult:
+    """One image: the boxes and camera pose used and, per method, its poses and skipped detections."""
+
+    frame: Frame
+    detections: list[Detection]
+    results: dict[str, tuple[list[ObjectPose], list[Skipped]]]
+    T_base_camera: FloatArray  # (4, 4)
+
+
+def run_split(
+    split: Split,
+    methods: Sequence[str],
+    detector: Any | None = None,
+    T_base_camera: FloatArray | None = None,
+    config: RobustConfig | None = None,
+    limit: int | None = None,
+) -> Iterator[FrameResult]:
+    """Estimate every image of ``split`` with every method.
+
+    ``detector`` None: ground-truth boxes; ``T_base_camera`` None: each image's labelled
+    ``T_world_camera`` (the world frame is the base frame), else that calibration for all.
+    """
+    frames = split.frames if limit is None else split.frames[:limit]
+    for frame in frames:
+        depth = frame.depth()
+        if detector is None:
+            dets = truth_detections(frame)
+            size = (frame.width, frame.height)
+        else:
+            rgb = frame.rgb()
+            dets = detector_detections(detector, rgb)
+            size = (rgb.shape[1], rgb.shape[0])
+        T = frame.T_base_camera if T_base_camera is None else T_base_camera
+        results = {m: estimate_detailed(dets, depth, frame.K, T, m, config, image_size=size) for m in methods}
+        yield FrameResult(frame, dets, results, np.asarray(T, dtype=np.float64))
