@@ -62,7 +62,7 @@ def principal_angle(xy: FloatArray) -> float:
 
 
 def _name(R: FloatArray) -> str:
-    """Which object axis points down, e.g. ``-y`` or ``+x+z``, for reports."""
+    """Which object axes point down, e.g. ``down-y`` or ``down+x-z``, for reports."""
     down = R.T @ np.array([0.0, 0.0, -1.0])
     parts = [f"{'+' if v > 0 else '-'}{ax}" for ax, v in zip("xyz", down) if abs(v) > 0.3]
     return "down" + "".join(parts)
@@ -82,7 +82,7 @@ def clamp_model(n_points: int = 6000, seed: int = 0, min_probability: float = 0.
         R = np.asarray(T[:3, :3], dtype=np.float64)
         # keep the origin above (0, 0): only the rotation and the height matter, yaw is searched
         z = float(-(np.asarray(mesh.vertices) @ R.T)[:, 2].min())
-        resting.append(RestingPose(_name(R), R, z, float(p)))
+        resting.append(RestingPose(f"table{len(resting)}_{_name(R)}", R, z, float(p)))
     return ClampModel(
         np.asarray(pts, dtype=np.float64),
         np.asarray(normals, dtype=np.float64),

@@ -16,7 +16,7 @@ class SupportConfig:
     ransac_window: float = 1.0  # RANSAC sees the box grown by this fraction of its size on every side
     ransac_iterations: int = 300  # plane hypotheses per RANSAC fit
     ransac_threshold: float = 0.003  # inlier distance of a plane, m
-    ransac_max_tilt_deg: float = 25.0  # a support plane's normal is within this angle of base +z, degrees
+    ransac_max_tilt_deg: float = 5.0  # a support plane is near-horizontal: normal within this of base +z, degrees
     ransac_min_inliers: int = 60  # smaller planes are not support surfaces
     seed: int = 0  # RANSAC random generator seed
 
@@ -38,7 +38,8 @@ class FitConfig:
     icp: bool = True  # refine every hypothesis by ICP against the clamp mesh (False: centre + PCA only)
     min_stable_probability: float = 0.02  # resting poses of the clamp less likely than this are not tried
     yaw_offsets: int = 8  # yaw candidates per resting pose: PCA axis + k * 2 pi / yaw_offsets
-    coarse_keep: int = 12  # best-scoring starts that get a few ICP iterations
+    coarse_keep: int = 8  # best-scoring starts that get a few ICP iterations ...
+    per_pose: int = 1  # ... and the best this many of every resting pose
     coarse_iterations: int = 5  # ... that many
     keep: int = 3  # best after the coarse ICP, refined to convergence
     fine_iterations: int = 30  # ICP iterations for the kept hypotheses

@@ -159,6 +159,18 @@ def _known_plane(centre: FloatArray) -> Plane:
     return RAIL_PLANE if z > TABLE_PLANE.offset else TABLE_PLANE
 
 
+def _promising(starts: list[Any], cfg: FitConfig) -> list[Any]:
+    """The ``coarse_keep`` best starts overall plus the ``per_pose`` best of every resting pose (sorted input)."""
+    chosen = list(range(min(cfg.coarse_keep, len(starts))))
+    seen: dict[str, int] = {}
+    for i, s in enumerate(starts):
+        name = s[1].resting.name
+        seen[name] = seen.get(name, 0) + 1
+        if seen[name] <= cfg.per_pose and i not in chosen:
+            chosen.append(i)
+    return [starts[i] for i in chosen]
+
+
 def estimate_robust(
     det: Detection, index: int, view: DepthView, cfg: RobustConfig, method: str
 ) -> ObjectPose | Skipped:
@@ -209,7 +221,7 @@ def estimate_robust(
     ranked = starts[:2]
     if fcfg.icp:
         coarse = []
-        for _, f, Tb, P, cam in starts[: fcfg.coarse_keep]:
+        for _, f, Tb, P, cam in _promising(starts, fcfg):
             f = icp(P, model, f.resting, f.theta, f.t, cam, view.depth, fcfg.coarse_iterations, **kw)
             coarse.append((fit_score(f, fcfg), f, Tb, P, cam))
         coarse.sort(key=lambda s: s[0])

@@ -1,0 +1,124 @@
+"""The robust method: exact synthetic scenes, and real renders where it must beat the baseline."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from datagen import workcell as wc
+from datagen.depth_noise import apply_depth_noise
+from geometry.camera import look_at, project
+from geometry.transforms import invert_transform, rotation_about_z, transform_from, transform_points, wrap_angle, yaw_of
+from pose.clamp_model import clamp_model
+from pose.config import FitConfig, RobustConfig, SupportConfig
+from pose.dataset import load_split
+from pose.estimate import estimate, estimate_detailed
+from pose.robust import height_profile_sign, trimmed_centre
+from tests.pose.synthetic import clamp_at, render_depth, workcell_meshes
+
+
+def _scene(T_base_object: np.ndarray, K: np.ndarray, eye: tuple[float, float, float]) -> tuple:
+    """Ray-cast depth of the workcell with one clamp, T_base_camera and the clamp's box."""
+    T_bc = look_at(eye, T_base_object[:3, 3])
+    verts = transform_points(T_base_object, clamp_model().vertices)
+    uv = project(transform_points(invert_transform(T_bc), verts), K)
+    x1, y1 = np.floor(uv.min(axis=0))
+    x2, y2 = np.ceil(uv.max(axis=0)) + 1
+    window = (int(y1) - 12, int(y2) + 12, int(x1) - 12, int(x2) + 12)
+    depth = render_depth([*workcell_meshes(), clamp_at(T_base_object)], K, T_bc, 640, 480, window)
+    return depth, T_bc, np.array([x1, y1, x2, y2])
+
+
+def _resting(name_index: int) -> tuple[np.ndarray, float, str]:
+    r = clamp_model().resting[name_index]
+    return r.R, r.z, r.name
+
+
+@pytest.mark.parametrize(
+    ("rest", "xy", "yaw", "category", "eye"),
+    [
+        (0, (wc.RAIL_X[1] + 0.0125, 0.1125), 2.0, 1, (0.25, 0.50, 0.55)),  # upright, peg in a hole
+        (1, (0.58, -0.21), 0.7, 2, (0.30, 0.20, 0.60)),  # upside down, tilted on lever and knob
+        (2, (0.27, 0.30), -2.5, 2, (0.70, 0.55, 0.50)),  # on its side
+    ],
+)
+def test_robust_recovers_a_synthetic_clamp(
+    camera: tuple[np.ndarray, np.ndarray], rest: int, xy: tuple[float, float], yaw: float, category: int, eye: tuple
+) -> None:
+    K, _ = camera
+    R_s, z_s, name = _resting(rest)
+    support = wc.TABLE_TOP_Z + (wc.RAIL_HEIGHT if category == 1 else 0.0)
+    T_true = transform_from(rotation_about_z(yaw) @ R_s, [xy[0], xy[1], support + z_s])
+    depth, T_bc, box = _scene(T_true, K, eye)
+    (pose,) = estimate([(box, 0.8, category)], depth, K, T_bc)
+    assert pose.info["resting_pose"] == name
+    assert np.linalg.norm(pose.position - T_true[:3, 3]) < 3e-4
+    assert abs(float(wrap_angle(pose.yaw - yaw_of(T_true)))) < np.radians(0.5)
+    assert pose.has_yaw and pose.n_points > 50 and pose.residual < 5e-4
+    assert np.all(pose.position_std < 1e-3) and pose.yaw_std < np.radians(2.0)
+    # without ICP: the near-surface correction alone lands on the clamp (within a few mm when upright)
+    (rough,) = estimate([(box, 0.8, category)], depth, K, T_bc, method="robust_noicp")
+    assert np.linalg.norm(rough.position - T_true[:3, 3]) < (6e-3 if category == 1 else 15e-3)
+    assert np.linalg.norm(rough.position - T_true[:3, 3]) > np.linalg.norm(pose.position - T_true[:3, 3])
+    # the table found by RANSAC instead of the workcell model
+    cfg = RobustConfig(support=SupportConfig(table="ransac"))
+    (fitted,) = estimate([(box, 0.8, category)], depth, K, T_bc, config=cfg)
+    assert np.linalg.norm(fitted.position - T_true[:3, 3]) < 1e-3
+
+
+def test_height_profile_points_to_the_lever() -> None:
+    # an upright clamp's visible tops: knob (13 mm) at -x, lever (18 mm) at +x
+    pts = np.array([[-0.011, 0.0, 0.013], [0.0, 0.0, 0.008], [0.01, 0.0, 0.018], [0.012, 0.003, 0.018]])
+    assert height_profile_sign(pts, 0.0) == 1.0
+    assert height_profile_sign(pts, np.pi) == -1.0
+
+
+def test_trimmed_centre_ignores_outliers() -> None:
+    pts = np.zeros((10, 3))
+    pts[:, 0] = np.arange(10) * 0.001
+    pts[9] = [5.0, 5.0, 5.0]
+    # median (4.5, 0, 0) mm; the 80 % nearest are x = 1..8 mm: the outlier and x = 0 are dropped
+    np.testing.assert_allclose(trimmed_centre(pts, keep=0.8), [0.0045, 0.0, 0.0], atol=1e-12)
+
+
+def _errors(data: Path, method: str, noise: bool) -> tuple[np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(5)
+    pos, yaw = [], []
+    for frame in load_split(data, "test"):
+        depth = frame.depth()
+        if noise:
+            depth = apply_depth_noise(depth, "kinect", rng)
+        dets = [(g.bbox_xyxy, 1.0, g.category_id) for g in frame.labels]
+        poses, skipped = estimate_detailed(dets, depth, frame.K, frame.T_base_camera, method)
+        assert len(skipped) <= 1
+        for p in poses:
+            g = frame.labels[p.detection_index].T_base_object
+            pos.append(np.linalg.norm(p.position - g[:3, 3]))
+            if p.has_yaw and abs(g[2, 0]) < 0.866:
+                yaw.append(abs(float(wrap_angle(p.yaw - yaw_of(g)))))
+    return np.asarray(pos), np.degrees(np.asarray(yaw))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("noise", [False, True])
+def test_robust_beats_the_baseline_on_rendered_scenes(rendered: Path, noise: bool) -> None:
+    center, _ = _errors(rendered, "center", noise)
+    robust, yaw = _errors(rendered, "robust", noise)
+    assert len(robust) >= 40
+    # 49 clamps, one hidden behind a distractor and one leaning on another: the 95th percentile is the benchmark's
+    assert np.median(robust) < 2e-3 and np.percentile(robust, 80) < 3e-3
+    assert np.median(yaw) < 3.0
+    assert np.median(robust) < 0.25 * np.median(center)
+
+
+def test_robust_without_icp_keeps_config(camera: tuple[np.ndarray, np.ndarray]) -> None:
+    # the robust_noicp method switches ICP off whatever the given config says
+    K, T = camera
+    cfg = RobustConfig(fit=FitConfig(icp=True, yaw_offsets=4))
+    depth = np.zeros((480, 640))
+    poses, skipped = estimate_detailed(
+        [(np.array([100.0, 100.0, 120.0, 120.0]), 1.0, 2)], depth, K, T, "robust_noicp", cfg
+    )
+    assert poses == [] and skipped[0].reason == "no valid depth reading inside the box"
