@@ -69,7 +69,7 @@ def _name(R: FloatArray) -> str:
 
 
 @functools.lru_cache(maxsize=4)
-def clamp_model(n_points: int = 6000, seed: int = 0, min_probability: float = 0.0) -> ClampModel:
+def clamp_model(n_points: int = 3000, seed: int = 0, min_probability: float = 0.02) -> ClampModel:
     """The clamp model with ``n_points`` seeded surface samples and the resting poses above ``min_probability``."""
     mesh: trimesh.Trimesh = mesh_for("clamp", ())
     pts, faces = trimesh.sample.sample_surface_even(mesh, n_points, seed=seed)

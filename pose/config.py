@@ -66,6 +66,6 @@ class RobustConfig:
 class GraspConfig:
     """Top-down grasp of a clamp by the Panda hand; see :mod:`pose.grasp`."""
 
-    grasp_height: float = 0.011  # grasp point above the clamp's bottom face (object z), m
+    grasp_height: float = 0.012  # grasp point above the clamp's bottom face (object z), m
     fingertip_clearance: float = 0.004  # fingertips stay this far above the support surface, m
     approach_height: float = 0.08  # pre-grasp TCP this far above the grasp pose along base z, m

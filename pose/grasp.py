@@ -22,7 +22,7 @@ The grasp ``T_base_tcp`` has
 - ``x_tcp = y_tcp x z_tcp``;
 - the origin above the centre of the clamp's base block, at height
   ``max(c_z, support_z + FINGERTIP_REACH + fingertip_clearance)``, where
-  ``c = T_base_object (0, 0, grasp_height)`` is the grasp point (default 11 mm above the
+  ``c = T_base_object (0, 0, grasp_height)`` is the grasp point (default 12 mm above the
   bottom face of an upright clamp, so that the pads pinch the top of the 8 mm base block
   and the lever and knob above it), and the fingertips, which reach
   ``FINGERTIP_REACH`` = 7.2 mm beyond the TCP (Panda finger collision meshes), stay
