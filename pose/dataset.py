@@ -143,5 +143,7 @@ def load_split(root: str | Path, split: str) -> Split:
         categories = {int(c["id"]): str(c["name"]) for c in coco["categories"]}
     except (KeyError, TypeError, ValueError) as exc:
         raise PoseError(f"{ann_path} does not follow the datagen COCO contract: {exc!r}") from None
+    if not frames:
+        raise PoseError(f"split {split!r} of {root} has no images")
     config = meta.get("config", {})
     return Split(root, split, frames, categories, str(config.get("depth_noise", "unknown")), config.get("seed"))
