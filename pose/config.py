@@ -49,6 +49,9 @@ class FitConfig:
     truncate: float = 0.006  # point-to-model distances are truncated here in the fit score, m
     free_space_weight: float = 0.02  # score penalty per unit fraction of model pixels that see through, m
     free_space_tolerance: float = 0.006  # observed depth this far behind the model surface sees through it, m
+    covariance_scale: float = 16.0  # neighbouring depth residuals are correlated (quantisation, lateral jitter):
+    # the least-squares covariance is multiplied by this; on the development split (seed 57, Kinect noise) the
+    # median |error / std| was 2.7-2.9 without it, against 0.67 for a well-calibrated Gaussian
     model_points: int = 3000  # surface samples of the clamp mesh
     seed: int = 0  # surface sampling seed
 

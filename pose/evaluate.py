@@ -7,7 +7,8 @@ Errors of a pose against its ground-truth clamp (world frame = base frame):
 - yaw: ``|wrap(yaw_est - yaw_true)|`` (degrees) for methods that measure it, over the
   clamps whose x axis is at least 30 degrees from vertical (a clamp standing on its end
   has no heading);
-- rotation: the geodesic angle between the estimated and true rotations (degrees).
+- rotation: the geodesic angle between the estimated and true rotations (degrees);
+- uncertainty calibration: ``|e_x| / std_x`` and ``|e_y| / std_y`` pooled (median, share below 2).
 
 Detector boxes are matched to ground-truth boxes of the same image greedily by
 decreasing score at IoU >= 0.5 (one to one); ground-truth boxes are matched to
@@ -72,6 +73,7 @@ class Tally:
     position: list[FloatArray] = field(default_factory=list)  # (3,) m each
     yaw_deg: list[float] = field(default_factory=list)
     rotation_deg: list[float] = field(default_factory=list)
+    normalised: list[float] = field(default_factory=list)  # |e_x| / std_x and |e_y| / std_y of poses with a yaw
     truths: int = 0  # labelled clamps
     detections: int = 0  # boxes given to the method
     unmatched: int = 0  # boxes with no ground-truth clamp (false positives)
@@ -82,6 +84,8 @@ class Tally:
         T, G = pose.T_base_object, truth.T_base_object
         self.position.append(T[:3, 3] - G[:3, 3])
         if pose.has_yaw:
+            e = np.abs(T[:2, 3] - G[:2, 3]) / np.maximum(pose.position_std[:2], 1e-12)
+            self.normalised.extend(float(v) for v in e)
             self.rotation_deg.append(rotation_error_deg(T[:3, :3], G[:3, :3]))
             if abs(G[2, 0]) <= MAX_HEADING_TILT:
                 self.yaw_deg.append(float(np.degrees(abs(wrap_angle(yaw_of(T) - yaw_of(G))))))
@@ -114,6 +118,11 @@ def summarize(t: Tally) -> dict[str, Any]:
         "yaw_deg": stats(t.yaw_deg),
         "n_yaw": len(t.yaw_deg),
         "rotation_deg": stats(t.rotation_deg),
+        # how well position_std describes the errors: for a calibrated Gaussian, median 0.67, 95 % within 2 std
+        "std_calibration": {
+            "median_abs_error_over_std": float(np.median(t.normalised)) if t.normalised else None,
+            "within_2_std": float(np.mean(np.asarray(t.normalised) < 2.0)) if t.normalised else None,
+        },
     }
 
 

@@ -104,18 +104,18 @@ def fit_score(fit: Fit, cfg: FitConfig) -> float:
     return float(np.mean(np.minimum(fit.distances, cfg.truncate))) + cfg.free_space_weight * fit.see_through
 
 
-def uncertainty(fit: Fit, P: FloatArray, model: ClampModel) -> tuple[FloatArray, float, float]:
+def uncertainty(fit: Fit, scale: float) -> tuple[FloatArray, float, float]:
     """Origin std (3,) in the support frame (m), yaw std (rad) and weighted RMS point-to-model distance (m).
 
-    x, y and yaw from the fit's Gauss-Newton covariance; z (fixed by the resting pose on a
-    known plane) from the weighted RMS of the points' height residuals over ``sqrt(sum w)``.
+    x, y and yaw from the fit's Gauss-Newton covariance times ``scale``; z (fixed by the
+    resting pose on the support plane) as ``sqrt(scale) * rms / sqrt(sum w)``.
     """
     w = fit.weights
     sw = max(float(w.sum()), 1.0)
     rms = float(np.sqrt(np.sum(w * fit.distances**2) / sw))
-    var = np.diag(fit.covariance)
-    std_z = rms / np.sqrt(sw)
-    return np.sqrt(np.array([var[0], var[1], std_z**2])), float(np.sqrt(var[2])), rms
+    var = scale * np.diag(fit.covariance)
+    var_z = scale * rms**2 / sw
+    return np.sqrt(np.array([var[0], var[1], var_z])), float(np.sqrt(var[2])), rms
 
 
 def object_points(
@@ -233,7 +233,7 @@ def estimate_robust(
     best_score, fit, T_base_support, P, _ = ranked[0]
     second = ranked[1][0] if len(ranked) > 1 else float("inf")
 
-    std_s, yaw_std, rms = uncertainty(fit, P, model)
+    std_s, yaw_std, rms = uncertainty(fit, fcfg.covariance_scale)
     std_base = np.sqrt((T_base_support[:3, :3] ** 2) @ std_s**2)
     return ObjectPose(
         T_base_object=T_base_support @ fit.matrix(),
