@@ -29,6 +29,7 @@ class ClusterConfig:
     jump: float = 0.01  # ... and one surface when their depths differ by less than this, m
     box_pad_px: float = 2.0  # box grown by this many pixels on every side (detector boxes cut edges)
     min_points: int = 12  # fewer object points: the detection is skipped
+    max_points: int = 1500  # more object points are thinned to this many, evenly
 
 
 @dataclass(frozen=True)

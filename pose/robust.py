@@ -150,6 +150,9 @@ def object_points(
     pts, pix = pts[main], pix[main]
     if len(pts) < clu.min_points:
         return f"only {len(pts)} connected object points in the box (need {clu.min_points})"
+    if len(pts) > clu.max_points:  # a close-up or a huge box: an even subset keeps the fit fast
+        keep_idx = np.linspace(0, len(pts) - 1, clu.max_points).astype(np.intp)
+        pts, pix = pts[keep_idx], pix[keep_idx]
     return pts, pix, planes
 
 
