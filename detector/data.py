@@ -254,6 +254,7 @@ class TrainDataset(torch.utils.data.Dataset):
     """
 
     def __init__(self, split: Split, imgsz: tuple[int, int], config: AugmentConfig, seed: int) -> None:
+        single_threaded_opencv()
         self.records = split.records
         self.imgsz = imgsz
         self.config = config
@@ -324,6 +325,7 @@ class EvalDataset(torch.utils.data.Dataset):
     """
 
     def __init__(self, records: list[ImageRecord], imgsz: tuple[int, int]) -> None:
+        single_threaded_opencv()
         self.records = records
         self.imgsz = imgsz
 
@@ -379,7 +381,12 @@ def targets_to(targets: dict[str, Tensor], device: torch.device) -> dict[str, Te
     return {k: v.to(device, non_blocking=True) for k, v in targets.items()}
 
 
-def worker_init(worker_id: int) -> None:
-    """Loader workers: one thread each for OpenCV and torch (the main process owns the cores)."""
+def single_threaded_opencv() -> None:
+    """Run OpenCV on the calling thread only, in this process and the loader workers forked from it.
+
+    Called by the datasets, in the parent, before any worker exists: a child
+    forked while OpenCV's thread pool is alive deadlocks when it touches the
+    pool (it waits for threads that only exist in the parent).  The cores
+    belong to torch anyway; the images are small.
+    """
     cv2.setNumThreads(1)
-    torch.set_num_threads(1)

@@ -29,7 +29,7 @@ from torchvision.ops import box_convert, box_iou
 from tqdm import tqdm
 
 from detector.boxes import boxes_to_source
-from detector.data import EvalDataset, ImageRecord, Split, collate, worker_init
+from detector.data import EvalDataset, ImageRecord, Split, collate
 from detector.inference import Detector
 
 log = logging.getLogger("detector")
@@ -70,7 +70,6 @@ def predict_records(
         batch_size=batch,
         num_workers=workers,
         collate_fn=collate,
-        worker_init_fn=worker_init,
     )
     out: dict[int, tuple[NDArray[np.float32], NDArray[np.float32], NDArray[np.int64]]] = {}
     skipped: list[tuple[str, str]] = []

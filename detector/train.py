@@ -58,7 +58,7 @@ from detector.config import (
     TrainConfig,
     config_from_dict,
 )
-from detector.data import TrainDataset, check_same_categories, collate, load_split, targets_to, worker_init
+from detector.data import TrainDataset, check_same_categories, collate, load_split, targets_to
 from detector.evaluate import evaluate_split
 from detector.inference import Detector
 from detector.loss import DetectionLoss
@@ -224,6 +224,9 @@ def init_distributed(device: str | None) -> tuple[Dist, torch.device]:
     cuda = torch.cuda.is_available() and (device is None or device.startswith("cuda"))
     if device is not None and device.startswith("cuda") and not torch.cuda.is_available():
         raise DetectorError(f"--device {device}: CUDA is not available on this machine")
+    if cuda:
+        # deterministic cuBLAS reductions (torch.use_deterministic_algorithms asks for this on CUDA)
+        os.environ.setdefault("CUBLAS_WORKSPACE_CONFIG", ":4096:8")
     if world > 1 and not dist.is_initialized():
         dist.init_process_group("nccl" if cuda else "gloo")
     if cuda:
@@ -487,7 +490,6 @@ def run_training(
                 shuffle=False,
                 num_workers=tc.workers,
                 collate_fn=collate,
-                worker_init_fn=worker_init,
                 pin_memory=dev.type == "cuda",
             )
             model.train()

@@ -146,3 +146,17 @@ def test_images_without_objects_are_kept_and_batch(toy_data: Path, tmp_path: Pat
     assert len(split.records) == 4 and all(len(r.boxes) == 0 for r in split.records)
     batch = collate([TrainDataset(split, (128, 96), AugmentConfig(), 0)[i] for i in range(4)])
     assert batch["targets"]["boxes"].shape == (4, 0, 4) and batch["targets"]["mask"].shape == (4, 0)
+
+
+def test_loader_workers_do_not_deadlock_after_opencv_ran_threaded(toy_data: Path) -> None:
+    """A parent that used OpenCV's thread pool, then forks loader workers (each epoch does)."""
+    import torch
+
+    cv2.setNumThreads(2)
+    big = np.random.default_rng(0).integers(0, 256, (1200, 1600, 3), dtype=np.uint8)
+    for _ in range(3):
+        cv2.resize(big, (800, 600))
+        cv2.warpAffine(big, np.eye(2, 3), (1600, 1200))
+    ds = EvalDataset(load_split(toy_data, "val").records, (128, 96))
+    loader = torch.utils.data.DataLoader(ds, batch_size=2, num_workers=2, collate_fn=collate, timeout=60)
+    assert sum(len(b["meta"]) for b in loader) == 4

@@ -1,0 +1,224 @@
+"""Detector figures, all measured in this one run on this machine.
+
+1. model: parameters and FLOPs at 640x480, batch 1 (torch's FlopCounterMode: 2 FLOPs per multiply-add);
+2. CPU inference latency at batch 1, 640x480 (median of ``--runs`` after warm-up): the network in
+   PyTorch (BN fused, channels-last), the exported ONNX graph in onnxruntime, and the whole
+   ``Detector.detect`` call (letterbox + network + NMS) on a 640x480 image;
+3. training throughput in images/s: optimiser steps (forward, loss with assignment, backward,
+   AdamW, EMA) at the default 640x480 and batch, fed by the real data pipeline (mosaic and
+   colour augmentation, ``--workers`` loader processes), on ``--train-data`` if given, else on a
+   drawn 640x480 set (``detector.toyset``) written to a temporary folder;
+4. accuracy of ``--weights`` on the held-out ``--data`` / ``--split`` (pycocotools AP, AP50,
+   AP_small, AR100, per class), when both exist; otherwise it says what is missing.
+
+Targets (issue 5): AP50 >= 0.95 and AP >= 0.75 on a held-out split rendered with another seed,
+inference <= 25 ms per image on 2 cores.  The load average is printed because other processes
+on a shared machine slow every figure down.
+
+Usage: ``.venv/bin/python bench/detector.py [--weights assets/detector/best.pt]
+[--data data/clamps-heldout --split test] [--threads 2] [--runs 50] [--train-data DIR]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import numpy as np  # noqa: E402
+import onnxruntime as ort  # noqa: E402
+import torch  # noqa: E402
+from torch.utils.flop_counter import FlopCounterMode  # noqa: E402
+
+from detector.checkpoint import load_checkpoint, make_checkpoint, net_from_checkpoint  # noqa: E402
+from detector.config import (  # noqa: E402
+    AugmentConfig,
+    DetectorError,
+    LossConfig,
+    ModelConfig,
+    PostprocessConfig,
+    TrainConfig,
+)
+from detector.data import Category, TrainDataset, collate, load_split  # noqa: E402
+from detector.evaluate import evaluate_split, format_metrics  # noqa: E402
+from detector.export import export_onnx, onnx_session  # noqa: E402
+from detector.inference import DEFAULT_WEIGHTS, Detector  # noqa: E402
+from detector.loss import DetectionLoss  # noqa: E402
+from detector.model import DecodedNet, YoloNet, count_parameters, fuse_batchnorm  # noqa: E402
+from detector.toyset import draw_scene, write_toyset  # noqa: E402
+from detector.train import ModelEma, param_groups  # noqa: E402
+
+W, H = 640, 480
+
+
+def median_ms(fn, runs: int, warmup: int = 10) -> tuple[float, float]:
+    """Median and 90th percentile wall time of ``fn()`` in ms."""
+    for _ in range(warmup):
+        fn()
+    times = []
+    for _ in range(runs):
+        t = time.perf_counter()
+        fn()
+        times.append((time.perf_counter() - t) * 1e3)
+    return statistics.median(times), float(np.percentile(times, 90))
+
+
+def network(weights: Path | None) -> tuple[YoloNet, tuple[Category, ...], str]:
+    """The shipped network if its weights exist, else a fresh default one (same cost, no accuracy)."""
+    if weights is not None and weights.is_file():
+        ckpt = load_checkpoint(weights)
+        cats = tuple(Category(int(c["id"]), str(c["name"])) for c in ckpt["categories"])
+        return net_from_checkpoint(ckpt, str(weights)).eval(), cats, f"weights {weights}"
+    torch.manual_seed(0)
+    cats = (Category(1, "clamp_on_rail"), Category(2, "clamp_off_rail"))
+    return YoloNet(ModelConfig(), 2).eval(), cats, "default architecture, untrained (timing only)"
+
+
+def bench_model(net: YoloNet) -> None:
+    graph = DecodedNet(net, H, W).eval()
+    with FlopCounterMode(display=False) as counter, torch.inference_mode():
+        graph(torch.rand(1, 3, H, W))
+    print(f"parameters              {count_parameters(net):,}")
+    print(f"FLOPs at {W}x{H}        {counter.get_total_flops() / 1e9:.2f} G (batch 1, decode included, no NMS)")
+
+
+def bench_latency(net: YoloNet, cats: tuple[Category, ...], runs: int, threads: int, tmp: Path) -> None:
+    x = torch.rand(1, 3, H, W)
+    state = {k: v.clone() for k, v in net.state_dict().items()}
+    torch_net = fuse_batchnorm(_clone(net, state)).to(memory_format=torch.channels_last)
+    graph = DecodedNet(torch_net, H, W).eval()
+    xc = x.contiguous(memory_format=torch.channels_last)
+    with torch.inference_mode():
+        med, p90 = median_ms(lambda: graph(xc), runs)
+    print(f"PyTorch  batch 1 {W}x{H}  {med:6.1f} ms median ({p90:.1f} ms p90), {threads} threads")
+    ckpt_path = tmp / "bench.pt"
+    torch.save(make_checkpoint(net, state, cats, (W, H), PostprocessConfig()), ckpt_path)
+    report = export_onnx(ckpt_path, tmp / "bench.onnx")
+    sess = onnx_session(str(tmp / "bench.onnx"), threads)
+    feed = {"images": x.numpy()}
+    med, p90 = median_ms(lambda: sess.run(None, feed), runs)
+    print(
+        f"ONNX Runtime {ort.__version__} {med:6.1f} ms median ({p90:.1f} ms p90), {threads} threads "
+        f"(export parity: {report['max_abs_diff_boxes']:.1e} boxes, {report['max_abs_diff_scores']:.1e} scores)"
+    )
+    det = Detector(_clone(net, state), cats, (W, H), PostprocessConfig())
+    image, _ = draw_scene(np.random.default_rng(0), W, H, (3, 6))
+    med, p90 = median_ms(lambda: det.detect(image), runs)
+    print(f"Detector.detect (PyTorch, letterbox + NMS) {med:6.1f} ms median ({p90:.1f} ms p90)")
+
+
+def _clone(net: YoloNet, state: dict[str, torch.Tensor]) -> YoloNet:
+    copy = YoloNet(net.config, net.num_classes)
+    copy.load_state_dict(state)
+    return copy.eval()
+
+
+def bench_training(train_data: Path | None, workers: int, iters: int, tmp: Path) -> None:
+    cfg = TrainConfig()
+    if train_data is None:
+        count = cfg.batch * (iters + 1)
+        train_data = write_toyset(tmp / "train640", {"train": count}, size=(W, H), seed=1)
+        source = f"drawn {W}x{H} set ({count} images)"
+    else:
+        source = str(train_data)
+    split = load_split(train_data, "train")
+    dataset = TrainDataset(split, cfg.imgsz, AugmentConfig(), seed=0)
+    dataset.set_epoch(0, mosaic=True)
+    n = min(len(dataset), cfg.batch * (iters + 1))
+    loader = torch.utils.data.DataLoader(
+        torch.utils.data.Subset(dataset, list(range(n))),
+        batch_size=cfg.batch,
+        num_workers=workers,
+        collate_fn=collate,
+        drop_last=True,
+    )
+    torch.manual_seed(0)
+    net = YoloNet(ModelConfig(), len(split.categories)).to(memory_format=torch.channels_last).train()
+    ema = ModelEma(net, cfg.ema_decay, cfg.ema_tau)
+    opt = torch.optim.AdamW(param_groups(net, cfg.weight_decay), lr=cfg.lr, betas=(0.937, 0.999))
+    loss_fn = DetectionLoss(LossConfig(), len(split.categories), net.config.reg_max)
+    points, stride = net.anchors(cfg.imgsz[1], cfg.imgsz[0])
+    done, images, start = 0, 0, 0.0
+    for k, batch in enumerate(loader):
+        if k == 1:  # the first step pays for allocator and kernel set-up
+            start = time.perf_counter()
+        x = batch["images"].float().div_(255.0).contiguous(memory_format=torch.channels_last)
+        loss, _ = loss_fn(net(x), points, stride, batch["targets"])
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(net.parameters(), cfg.grad_clip)
+        opt.step()
+        ema.update(net)
+        if k >= 1:
+            done += 1
+            images += x.shape[0]
+    elapsed = time.perf_counter() - start
+    if done == 0:
+        print(f"training throughput: not measured ({source} has fewer than {2 * cfg.batch} images)")
+        return
+    print(
+        f"training throughput     {images / elapsed:.1f} images/s at {cfg.imgsz[0]}x{cfg.imgsz[1]}, batch {cfg.batch}, "
+        f"{workers} loader workers, mosaic on ({done} steps on {source})"
+    )
+
+
+def bench_accuracy(weights: Path, data: Path, split_name: str, threads: int) -> None:
+    if not weights.is_file():
+        print(f"accuracy: not available: {weights} does not exist yet (phase 2: make train-detector ships it)")
+        return
+    try:
+        split = load_split(data, split_name)
+    except DetectorError as exc:
+        print(f"accuracy: not available: {exc}")
+        return
+    det = Detector.load(weights, "cpu")
+    metrics, _, _ = evaluate_split(det, split, batch=8, workers=0, progress=True)
+    print(f"accuracy of {weights} on {data} split {split_name} (pycocotools):")
+    print("  " + format_metrics(metrics).replace("\n", "\n  "))
+    ok50, ok = metrics["AP50"] >= 0.95, metrics["AP"] >= 0.75
+    print(f"  targets: AP50 >= 0.95 {'met' if ok50 else 'NOT met'}, AP >= 0.75 {'met' if ok else 'NOT met'}")
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--weights", type=Path, default=DEFAULT_WEIGHTS)
+    p.add_argument("--data", type=Path, default=Path("data/clamps-heldout"), help="held-out data set (another seed)")
+    p.add_argument("--split", default="test")
+    p.add_argument("--threads", type=int, default=2, help="CPU threads for inference and training (2 = the target)")
+    p.add_argument("--runs", type=int, default=50)
+    p.add_argument("--train-data", type=Path, help="data set for the throughput figure (default: a drawn one)")
+    p.add_argument("--workers", type=int, default=TrainConfig().workers)
+    p.add_argument("--train-iters", type=int, default=6)
+    a = p.parse_args()
+    torch.set_num_threads(a.threads)
+    cpu = platform.processor() or platform.machine()
+    try:
+        cpu = next(ln.split(":", 1)[1].strip() for ln in open("/proc/cpuinfo") if ln.startswith("model name"))
+    except (OSError, StopIteration):
+        pass
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    print(f"machine                 {cpu}, {os.cpu_count()} cores, load average {load:.2f} at start")
+    print(f"software                torch {torch.__version__}, onnxruntime {ort.__version__}, numpy {np.__version__}")
+    net, cats, what = network(a.weights)
+    print(f"network                 {what}")
+    bench_model(net)
+    with tempfile.TemporaryDirectory() as tmp:
+        # training first: its loader workers are forked, which is unsafe once onnxruntime's thread pool runs
+        bench_training(a.train_data, a.workers, a.train_iters, Path(tmp))
+        bench_latency(net, cats, a.runs, a.threads, Path(tmp))
+    bench_accuracy(a.weights, a.data, a.split, a.threads)
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    print(f"load average at the end {load:.2f}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
