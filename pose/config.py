@@ -37,6 +37,7 @@ class FitConfig:
     """Resting-pose hypotheses, the near-surface correction and ICP against the clamp mesh."""
 
     icp: bool = True  # refine every hypothesis by ICP against the clamp mesh (False: centre + PCA only)
+    trust_category: bool = True  # on rail -> upright in a hole, off rail -> on the table; False: try every pose
     min_stable_probability: float = 0.02  # resting poses of the clamp less likely than this are not tried
     yaw_offsets: int = 8  # yaw candidates per resting pose: PCA axis + k * 2 pi / yaw_offsets
     coarse_keep: int = 8  # best-scoring starts that get a few ICP iterations ...

@@ -11,6 +11,7 @@ returns a pose with a NaN in it.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -19,7 +20,7 @@ from numpy.typing import ArrayLike, NDArray
 from geometry.camera import check_intrinsics
 from geometry.transforms import check_transform, invert_transform
 from pose.baseline import estimate_center
-from pose.config import FitConfig, RobustConfig
+from pose.config import RobustConfig
 from pose.errors import PoseError
 from pose.points import box_problem
 from pose.records import DepthView, ObjectPose, Skipped, as_detection
@@ -117,7 +118,7 @@ def estimate_detailed(
     view = make_view(depth_m, K, T_base_camera, image_size)
     cfg = config or RobustConfig()
     if method == "robust_noicp":
-        cfg = RobustConfig(cfg.support, cfg.cluster, FitConfig(**{**cfg.fit.__dict__, "icp": False}))
+        cfg = replace(cfg, fit=replace(cfg.fit, icp=False))
     poses: list[ObjectPose] = []
     skipped: list[Skipped] = []
     for i, item in enumerate(detections):

@@ -3,25 +3,31 @@
 For one detection:
 
 1. the depth pixels in the box (or mask), back-projected into the base frame;
-2. drop the support: the known table and rails (``datagen.workcell``) or the
+   invalid readings (0, NaN) are already gone;
+2. drop the support: the known table and rails (``datagen.workcell``), or the
    RANSAC planes when the table height is not trusted, and anything higher than
    a clamp above it;
-3. keep the largest connected cluster (neighbour radius of a few pixel
-   footprints): neighbours and distractors cut by the box fall away;
-4. resting-pose hypotheses (:mod:`pose.clamp_model`): upright in a rail hole
-   for ``clamp_on_rail``, the stable poses on the table for ``clamp_off_rail``;
-   yaw candidates from the principal axis of the points' top view (PCA), and
-   for the upright clamp the 180 degree ambiguity is resolved by the height
-   profile (the lever end stands 5 mm higher than the knob end);
-5. the near-surface correction: the camera sees only the near side, so the
-   robust centre of the points (trimmed mean) is matched to the centre of the
-   *camera-facing* model surface, not of the whole clamp:
+3. keep the largest cluster of pixels connected without a depth jump
+   (:func:`pose.points.cluster_labels`): neighbours and distractors that the box
+   cuts fall away, while depth noise does not split the clamp;
+4. resting-pose hypotheses (:mod:`pose.clamp_model`): upright in a rail hole,
+   its bottom face on the rail top, for ``clamp_on_rail``; the stable poses on
+   the table for ``clamp_off_rail``; all of them for any other category.  Yaw
+   candidates come from the principal axis of the points' top view (PCA) plus
+   ``k 2 pi / yaw_offsets``; without ICP the upright clamp's half-turn ambiguity
+   is resolved by the height profile (the lever end stands 5 mm higher than the
+   knob end);
+5. the near-surface correction: the camera sees only the near side (and the lever
+   hides what lies behind it), so the robust centre of the points (trimmed mean)
+   is matched to the centre of the *visible* model surface (z-buffered, see
+   :func:`pose.icp.visible_samples`), not of the whole clamp:
    ``t = c_points - c_visible(R)``;
-6. optional ICP against the clamp mesh (:mod:`pose.icp`, 3 degrees of freedom
-   on the support plane) from every hypothesis, and the best fit wins by
+6. ICP against the clamp mesh (:mod:`pose.icp`, x, y and yaw on the support
+   plane) from the most promising starts, and the best fit wins by
    ``score = mean(min(d_i, truncate)) + free_space_weight * see_through``, where
    ``see_through`` is the fraction of the model's visible pixels at which the
    camera measured something farther away (it sees through the hypothesis).
+   ``robust_noicp`` stops after step 5 and picks the best start by the same score.
 """
 
 from __future__ import annotations
@@ -194,7 +200,7 @@ def estimate_robust(
         "see_through_tolerance": fcfg.free_space_tolerance,
     }
     starts: list[tuple[float, Fit, FloatArray, FloatArray, Camera]] = []  # score, fit, T_base_support, P, camera
-    for resting in hypotheses_for(det.category_id, model):
+    for resting in hypotheses_for(det.category_id if fcfg.trust_category else 0, model):
         if sup.table == "known":
             plane = RAIL_PLANE if resting.in_hole else _known_plane(centre)
         else:

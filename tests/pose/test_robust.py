@@ -122,3 +122,16 @@ def test_robust_without_icp_keeps_config(camera: tuple[np.ndarray, np.ndarray]) 
         [(np.array([100.0, 100.0, 120.0, 120.0]), 1.0, 2)], depth, K, T, "robust_noicp", cfg
     )
     assert poses == [] and skipped[0].reason == "no valid depth reading inside the box"
+
+
+def test_unknown_category_tries_every_resting_pose(camera: tuple[np.ndarray, np.ndarray]) -> None:
+    K, _ = camera
+    R_s, z_s, name = _resting(2)
+    T_true = transform_from(rotation_about_z(-2.5) @ R_s, [0.27, 0.30, z_s])
+    depth, T_bc, box = _scene(T_true, K, (0.70, 0.55, 0.50))
+    (wrong,) = estimate([(box, 0.8, 1)], depth, K, T_bc)  # told "on rail": only the upright pose is tried
+    assert wrong.info["resting_pose"] == "upright_in_hole"
+    for category, cfg in ((5, RobustConfig()), (1, RobustConfig(fit=FitConfig(trust_category=False)))):
+        (pose,) = estimate([(box, 0.8, category)], depth, K, T_bc, config=cfg)
+        assert pose.info["resting_pose"] == name
+        assert np.linalg.norm(pose.position - T_true[:3, 3]) < 3e-4
