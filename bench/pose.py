@@ -74,14 +74,14 @@ def main() -> int:
     rows, _ = evaluate_datasets(datasets, "test", METHODS, boxes, a.weights, RobustConfig(), a.limit)
     print(f"\nbench/pose: {time.perf_counter() - t0:.0f} s for {len(rows)} rows")
     print(format_table(rows))
-    print("\ncounts per row: clamps / boxes / boxes matching no clamp / skipped; median |e|/std, share < 2 std")
+    print("\nper row: clamps, boxes, boxes matching no clamp, skipped, ms per box; median |e|/std, share within 2 std")
     for r in rows:
         reasons = "; ".join(f"{k}: {v}" for k, v in r["skip_reasons"].items())
         cal = r["std_calibration"]
         std = "" if cal["within_2_std"] is None else f"{cal['median_abs_error_over_std']:.2f} {cal['within_2_std']:.2f}"
         print(
             f"  {r['noise']:<7}{r['boxes']:<10}{r['method']:<14}{r['truths']:>5}{r['detections']:>6}"
-            f"{r['unmatched_detections']:>5}{r['skipped']:>5}  {std:<11} {reasons}"
+            f"{r['unmatched_detections']:>5}{r['skipped']:>5}{r['ms_per_detection']:>7.0f}  {std:<11} {reasons}"
         )
     print(f"\ntargets with noise on (robust): median <= {TARGETS['median']} mm, p95 <= {TARGETS['p95']} mm, "
           f"median yaw <= {TARGETS['yaw_median']} deg")  # fmt: skip

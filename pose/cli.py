@@ -174,6 +174,7 @@ def evaluate_datasets(
             T, split, _ = _camera(camera_args, split)
         for source in boxes:
             tallies = {m: Tally() for m in methods}
+            spent = dict.fromkeys(methods, 0.0)
             n = len(split) if limit is None else min(limit, len(split))
             runner = run_split(split, methods, detector if source == "detector" else None, T, config, limit)
             t0 = time.perf_counter()
@@ -190,6 +191,7 @@ def evaluate_datasets(
                         truth_boxes,
                     )
                 for m in methods:
+                    spent[m] += fr.seconds.get(m, 0.0)
                     tl = tallies[m]
                     tl.truths += len(fr.frame.labels)
                     tl.detections += len(fr.detections)
@@ -215,6 +217,7 @@ def evaluate_datasets(
                         "method": m,
                         "images": n,
                         "seconds_all_methods": seconds,
+                        "ms_per_detection": 1000.0 * spent[m] / max(tallies[m].detections, 1),
                         **summarize(tallies[m]),
                     }
                 )

@@ -6,8 +6,9 @@ reads each image once and gives every method the same boxes.
 
 from __future__ import annotations
 
+import time
 from collections.abc import Iterator, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -59,6 +60,7 @@ class FrameResult:
     detections: list[Detection]
     results: dict[str, tuple[list[ObjectPose], list[Skipped]]]
     T_base_camera: FloatArray  # (4, 4)
+    seconds: dict[str, float] = field(default_factory=dict)  # wall time of each method on this image
 
 
 def run_split(
@@ -85,5 +87,9 @@ def run_split(
             dets = detector_detections(detector, rgb)
             size = (rgb.shape[1], rgb.shape[0])
         T = frame.T_base_camera if T_base_camera is None else T_base_camera
-        results = {m: estimate_detailed(dets, depth, frame.K, T, m, config, image_size=size) for m in methods}
-        yield FrameResult(frame, dets, results, np.asarray(T, dtype=np.float64))
+        results, seconds = {}, {}
+        for m in methods:
+            t0 = time.perf_counter()
+            results[m] = estimate_detailed(dets, depth, frame.K, T, m, config, image_size=size)
+            seconds[m] = time.perf_counter() - t0
+        yield FrameResult(frame, dets, results, np.asarray(T, dtype=np.float64), seconds)
