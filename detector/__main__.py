@@ -1,8 +1,20 @@
 """Command line: ``python -m detector {train, eval, predict, export} ...`` (``--help`` on each).
 
-Errors in the input (files, arguments, weights) print one line and exit with
-status 2.  Outputs are written atomically and never replace an existing file
-without ``--overwrite`` (``train --resume`` continues its own run folder).
+    python -m detector train --data data/clamps --out runs/NAME [--epochs 60 --imgsz 640x480 --batch 16
+                             --workers 2 --seed 0 --threads N --device cuda --set section.field=value ...]
+    python -m detector train --data data/clamps --out runs/NAME --resume      # after a kill or Ctrl-C
+    torchrun --nproc_per_node 4 -m detector train ...                           # DDP, same arguments
+    python -m detector eval --weights runs/NAME/best.pt --data DIR --split test [--json m.json --plots DIR]
+    python -m detector predict --weights W --data DIR --split test --out preds.json   # COCO results
+    python -m detector predict --weights W a.png b.jpg [--out dets.json] [--draw DIR] [--conf 0.25]
+    python -m detector export --weights W --out model.onnx [--imgsz 640x480 --opset 17]
+
+A run folder holds ``last.pt`` (resumable), ``best.pt`` (inference weights,
+class list and configs, a few MB), ``metrics.csv``, ``curves.png`` and
+``args.json``.  Errors in the input (files, arguments, weights) print one
+line and exit with status 2.  Outputs are written atomically and never
+replace an existing file without ``--overwrite`` (``train --resume``
+continues its own run folder).
 """
 
 from __future__ import annotations

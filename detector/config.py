@@ -87,7 +87,7 @@ class TrainConfig:
     seed: int = 0
     val_every: int = 1  # validate every N epochs (and always after the last)
     bn_calib_images: int = 64  # training images that re-estimate the EMA weights' BN statistics before validation
-    save_every_iters: int = 200  # mid-epoch checkpoint interval, so a killed run loses little
+    save_every_iters: int = 100  # mid-epoch checkpoint interval (~5 min on 2 cores), so a killed run loses little
     stop_after_iters: int = 0  # if > 0, stop cleanly after this many iterations in this call (resume continues)
     threads: int = 0  # torch CPU threads; 0 = all cores of this machine
 

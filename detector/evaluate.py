@@ -29,6 +29,7 @@ from torchvision.ops import box_convert, box_iou
 from tqdm import tqdm
 
 from detector.boxes import boxes_to_source
+from detector.config import DetectorError
 from detector.data import EvalDataset, ImageRecord, Split, collate
 from detector.inference import Detector
 
@@ -216,9 +217,13 @@ def evaluate_split(
     Images that cannot be read are left out of the evaluation and counted in
     ``metrics["skipped_images"]`` (with the files missing from the start).
     """
+    if not split.records:
+        raise DetectorError(f"{split.ann_path}: no images to evaluate")
     dets, skipped = predict_records(
         detector, split.records, detector.post.eval_conf, batch, workers, progress, f"eval {split.name}"
     )
+    if not dets:
+        raise DetectorError(f"{split.ann_path}: none of the {len(split.records)} images could be read")
     results = coco_results(dets, split.category_ids)
     metrics = coco_metrics(load_coco(split.ann_path), results, list(dets))
     by_id = {r.image_id: r for r in split.records}

@@ -375,6 +375,8 @@ def run_training(
 
     train_data = load_split(data, train_split)
     val_data = load_split(data, val_split)
+    if not val_data.records:
+        raise DetectorError(f"split {val_split} lists no images: nothing to validate on (--val-split)")
     check_same_categories(train_data.categories, val_data.categories, f"split {train_split}", f"split {val_split}")
     categories = train_data.categories
     n_train = len(train_data.records)
@@ -418,7 +420,7 @@ def run_training(
         "categories": [{"id": c.id, "name": c.name} for c in categories],
         "train_images": n_train,
         "params": count_parameters(net),
-        "command": sys.argv,
+        "commands": [*(ckpt["run"].get("commands", []) if state is not None else []), sys.argv],
         "world_size": dd.world,
         "device": str(dev),
         "versions": {
@@ -449,6 +451,7 @@ def run_training(
         stop.install()
     local = tc.batch // dd.world
     iters_this_call = 0
+    warned: set[str] = set()
     last_path = out / "last.pt"
 
     def save_last(epoch: int, it: int, inference: YoloNet | None = None) -> None:
@@ -510,7 +513,9 @@ def run_training(
                     g["lr"] = lr
                 set_bn_momentum(net, step, BN_MOMENTUM)
                 for file, why in batch["skipped"]:
-                    log.warning("skipped image %s: %s", file, why)
+                    if file not in warned:  # once per file; metrics.csv counts them per epoch
+                        log.warning("skipped image %s: %s", file, why)
+                        warned.add(file)
                 epoch_sums["skipped"] += len(batch["skipped"])
                 if batch["images"] is not None:
                     images = batch["images"].to(dev, non_blocking=True).float().div_(255.0)

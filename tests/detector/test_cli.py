@@ -133,3 +133,29 @@ def test_python_dash_m_reports_bad_weights_in_one_line(tmp_path: Path) -> None:
     what = f"{tmp_path / 'w.pt'} is not a readable tidybot-detector/1 checkpoint (UnpicklingError)"
     assert proc.stderr.strip().splitlines() == [f"python -m detector export: error: {what}"]
     assert not (tmp_path / "m.onnx").exists()
+
+
+@pytest.mark.slow
+def test_sigterm_stops_training_cleanly_with_a_resumable_checkpoint(toy_data: Path, tmp_path: Path) -> None:
+    import os
+    import signal
+    import time
+
+    from detector.checkpoint import load_checkpoint
+
+    out = tmp_path / "run"
+    cmd = [sys.executable, "-m", "detector", "train", "--data", str(toy_data), "--out", str(out), "--epochs", "200"]
+    cmd += ["--batch", "4", "--imgsz", "128x96", "--workers", "1", "--threads", "1", "--no-progress"]
+    cmd += ["--set", "train.val_every=1000", "--set", "train.bn_calib_images=4"]
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    proc = subprocess.Popen(cmd, cwd=REPO, env=env, stderr=subprocess.PIPE, text=True)
+    assert proc.stderr is not None
+    line = proc.stderr.readline()  # "detector: training ..." once set up
+    assert "training" in line, line
+    time.sleep(4)
+    proc.send_signal(signal.SIGTERM)
+    rest = proc.communicate(timeout=120)[1]
+    assert proc.returncode == 0, rest
+    assert "--resume continues" in rest
+    state = load_checkpoint(out / "last.pt")["state"]
+    assert (state["epoch"], state["iter"]) > (0, 0) and len(state["history"]) == state["epoch"]
