@@ -9,15 +9,15 @@ from dataclasses import dataclass, field
 class SupportConfig:
     """How the known (or fitted) support surfaces are removed from a detection's points."""
 
-    table: str = "known"  # known: table z = TABLE_TOP_Z and rails from datagen.workcell; ransac: fit the planes
+    table: str = "known"  # known: table z = TABLE_TOP_Z, rails from datagen.workcell; ransac: table fitted per image
     margin: float = 0.0025  # points closer than this to a support surface belong to it, m
     rail_grow: float = 0.004  # rail footprints grown by this much (their side faces), m
     max_height: float = 0.05  # points higher than this above the support are not a clamp, m
-    ransac_window: float = 1.0  # RANSAC sees the box grown by this fraction of its size on every side
+    ransac_points: int = 20000  # RANSAC sees an even subset of this many of the image's depth points
     ransac_iterations: int = 300  # plane hypotheses per RANSAC fit
     ransac_threshold: float = 0.003  # inlier distance of a plane, m
     ransac_max_tilt_deg: float = 5.0  # a support plane is near-horizontal: normal within this of base +z, degrees
-    ransac_min_inliers: int = 60  # smaller planes are not support surfaces
+    ransac_min_inliers: int = 500  # a table plane has at least this many inliers
     seed: int = 0  # RANSAC random generator seed
 
 

@@ -17,14 +17,15 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from geometry.camera import check_intrinsics
-from geometry.transforms import check_transform, invert_transform
+from geometry.camera import check_intrinsics, depth_to_points
+from geometry.transforms import check_transform, invert_transform, transform_points
 from pose.baseline import estimate_center
 from pose.config import RobustConfig
 from pose.errors import PoseError
 from pose.points import box_problem
 from pose.records import DepthView, ObjectPose, Skipped, as_detection
 from pose.robust import estimate_robust
+from pose.support import fit_table, levelling
 
 FloatArray = NDArray[np.float64]
 
@@ -87,6 +88,16 @@ def make_view(
     return DepthView(depth, k, T, invert_transform(T))
 
 
+def _unlevel(pose: ObjectPose, T_base_level: FloatArray) -> ObjectPose:
+    """A pose estimated in the levelled frame, expressed in the base frame again."""
+    R = T_base_level[:3, :3]
+    # the support surface's height under the clamp
+    under = np.array([*pose.T_base_object[:2, 3], pose.info.get("support_z", 0.0), 1.0])
+    info = {**pose.info, "support_z": float((T_base_level @ under)[2])}
+    std = np.sqrt((R**2) @ pose.position_std**2)
+    return replace(pose, T_base_object=T_base_level @ pose.T_base_object, position_std=std, info=info)
+
+
 def _finite(pose: ObjectPose) -> bool:
     return bool(np.all(np.isfinite(pose.T_base_object)) and np.all(np.isfinite(pose.position_std)))
 
@@ -121,6 +132,18 @@ def estimate_detailed(
         cfg = replace(cfg, fit=replace(cfg.fit, icp=False))
     poses: list[ObjectPose] = []
     skipped: list[Skipped] = []
+    T_level_base: FloatArray | None = None
+    if cfg.support.table == "ransac" and method.startswith("robust"):
+        # the table height is not trusted: fit it, and work in a frame where it is z = TABLE_TOP_Z again
+        pts, _ = depth_to_points(view.depth, view.K)
+        plane = fit_table(transform_points(view.T_base_camera, pts), cfg.support)
+        if plane is None:
+            reason = f"no near-horizontal table plane found in the depth image (RANSAC, {len(pts)} points)"
+            return [], [Skipped(i, reason) for i in range(len(detections))]
+        T_level_base = levelling(plane)
+        view = DepthView(
+            view.depth, view.K, T_level_base @ view.T_base_camera, view.T_camera_base @ invert_transform(T_level_base)
+        )
     for i, item in enumerate(detections):
         try:
             det = as_detection(item, i)
@@ -136,6 +159,8 @@ def estimate_detailed(
             res = estimate_center(det, i, view, table_height=method == "center_table", method=method)
         else:
             res = estimate_robust(det, i, view, cfg, method)
+        if isinstance(res, ObjectPose) and T_level_base is not None:
+            res = _unlevel(res, invert_transform(T_level_base))
         if isinstance(res, ObjectPose) and not _finite(res):
             res = Skipped(i, "the fit did not give a finite pose")
         (poses if isinstance(res, ObjectPose) else skipped).append(res)  # type: ignore[arg-type]

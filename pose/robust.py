@@ -4,9 +4,10 @@ For one detection:
 
 1. the depth pixels in the box (or mask), back-projected into the base frame;
    invalid readings (0, NaN) are already gone;
-2. drop the support: the known table and rails (``datagen.workcell``), or the
-   RANSAC planes when the table height is not trusted, and anything higher than
-   a clamp above it;
+2. drop the support: the known table and rails (``datagen.workcell``; with
+   ``table="ransac"`` the table plane is first fitted to the image and the camera
+   re-levelled onto it, see :func:`pose.estimate.estimate_detailed`), and anything
+   higher than a clamp above it;
 3. keep the largest cluster of pixels connected without a depth jump
    (:func:`pose.points.cluster_labels`): neighbours and distractors that the box
    cuts fall away, while depth noise does not split the clamp;
@@ -43,16 +44,7 @@ from pose.config import FitConfig, RobustConfig
 from pose.icp import Camera, Fit, evaluate_fit, icp, pose_matrix, visible_samples
 from pose.points import box_points, cluster_labels, largest_cluster, pixel_box
 from pose.records import DepthView, Detection, ObjectPose, Skipped
-from pose.support import (
-    RAIL_PLANE,
-    TABLE_PLANE,
-    Plane,
-    fit_planes,
-    known_support_height,
-    known_support_mask,
-    plane_support_mask,
-    plane_under,
-)
+from pose.support import RAIL_PLANE, TABLE_PLANE, Plane, known_support_height, known_support_mask
 
 FloatArray = NDArray[np.float64]
 
@@ -124,29 +116,15 @@ def uncertainty(fit: Fit, scale: float) -> tuple[FloatArray, float, float]:
     return np.sqrt(np.array([var[0], var[1], var_z])), float(np.sqrt(var[2])), rms
 
 
-def object_points(
-    det: Detection, view: DepthView, cfg: RobustConfig
-) -> tuple[FloatArray, NDArray[np.intp], list[Plane]] | str:
-    """Steps 1-3: base-frame points (n, 3) of the clamp, their (row, col) (n, 2), the RANSAC planes; or why none."""
+def object_points(det: Detection, view: DepthView, cfg: RobustConfig) -> tuple[FloatArray, NDArray[np.intp]] | str:
+    """Steps 1-3: base-frame points (n, 3) of the clamp and their (row, col) (n, 2); or why there are none."""
     sup, clu = cfg.support, cfg.cluster
     box = pixel_box(det.bbox_xyxy, view.width, view.height, clu.box_pad_px)
     pts, pix = box_points(view.depth, view.K, view.T_base_camera, box, det.mask)
     if len(pts) == 0:
         return "no valid depth reading inside the box"
-    planes: list[Plane] = []
-    if sup.table == "known":
-        on_support = known_support_mask(pts, sup)
-        height = pts[:, 2] - known_support_height(pts[:, :2], sup.rail_grow)
-    else:
-        w, h = det.bbox_xyxy[2] - det.bbox_xyxy[0], det.bbox_xyxy[3] - det.bbox_xyxy[1]
-        grow = sup.ransac_window * max(w, h)
-        wbox = pixel_box(det.bbox_xyxy + np.array([-grow, -grow, grow, grow]), view.width, view.height)
-        wpts, _ = box_points(view.depth, view.K, view.T_base_camera, wbox)
-        planes = fit_planes(wpts, sup)
-        if not planes:
-            return "no support plane found around the box (RANSAC, table height unknown)"
-        on_support = plane_support_mask(pts, planes, sup)
-        height = min(planes, key=lambda p: p.offset).height(pts)
+    on_support = known_support_mask(pts, sup)
+    height = pts[:, 2] - known_support_height(pts[:, :2], sup.rail_grow)
     keep = ~on_support & (height < sup.max_height)
     pts, pix = pts[keep], pix[keep]
     if len(pts) < clu.min_points:
@@ -159,7 +137,7 @@ def object_points(
     if len(pts) > clu.max_points:  # a close-up or a huge box: an even subset keeps the fit fast
         keep_idx = np.linspace(0, len(pts) - 1, clu.max_points).astype(np.intp)
         pts, pix = pts[keep_idx], pix[keep_idx]
-    return pts, pix, planes
+    return pts, pix
 
 
 def _known_plane(centre: FloatArray) -> Plane:
@@ -184,11 +162,11 @@ def estimate_robust(
     det: Detection, index: int, view: DepthView, cfg: RobustConfig, method: str
 ) -> ObjectPose | Skipped:
     """Pose of one detection with the robust method (see the module docstring), or why there is none."""
-    sup, fcfg = cfg.support, cfg.fit
+    fcfg = cfg.fit
     found = object_points(det, view, cfg)
     if isinstance(found, str):
         return Skipped(index, found)
-    pts, pix, planes = found
+    pts, pix = found
 
     # 4. hypotheses, each on its support plane
     model = clamp_model(fcfg.model_points, fcfg.seed, fcfg.min_stable_probability)
@@ -201,13 +179,7 @@ def estimate_robust(
     }
     starts: list[tuple[float, Fit, FloatArray, FloatArray, Camera]] = []  # score, fit, T_base_support, P, camera
     for resting in hypotheses_for(det.category_id if fcfg.trust_category else 0, model):
-        if sup.table == "known":
-            plane = RAIL_PLANE if resting.in_hole else _known_plane(centre)
-        else:
-            under = plane_under(pts, planes, sup)
-            if under is None:
-                continue
-            plane = under
+        plane = RAIL_PLANE if resting.in_hole else _known_plane(centre)
         T_base_support = plane.frame(centre)
         P = transform_points(invert_transform(T_base_support), pts)
         cam = Camera(view.K, view.width, view.height, view.T_camera_base @ T_base_support)
@@ -222,9 +194,6 @@ def estimate_robust(
             t = near_surface_start(P, model, resting, theta, cam)
             fit = evaluate_fit(P, model, resting, theta, t, cam, view.depth, **kw)
             starts.append((fit_score(fit, fcfg), fit, T_base_support, P, cam))
-    if not starts:
-        return Skipped(index, "no fitted support plane lies under the object points (RANSAC)")
-
     # 6. ICP from the most promising starts, then the best fit wins
     starts.sort(key=lambda s: s[0])
     ranked = starts[:2]

@@ -4,8 +4,9 @@ A *support plane* is ``n . p = d`` in the base frame with a unit normal ``n``
 pointing up (``n_z > 0``); the height of a point above it is ``n . p - d``.
 The known workcell has two: the table top ``z = TABLE_TOP_Z`` and the rail tops
 ``z = TABLE_TOP_Z + RAIL_HEIGHT`` over the rail footprints (``datagen.workcell``).
-When the table's height in the base frame is not trusted, :func:`fit_planes`
-finds the planes in the depth points instead (sequential RANSAC).
+When the table's height (or level) in the base frame is not trusted, :func:`fit_table`
+finds it in the depth image (RANSAC) and :func:`levelling` gives the rigid motion
+that puts it back onto ``z = TABLE_TOP_Z``; the rails keep their place on it.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from datagen import workcell as wc
+from geometry.transforms import rotation_about_axis
 from pose.config import SupportConfig
 
 FloatArray = NDArray[np.float64]
@@ -120,38 +122,41 @@ def fit_plane(points: FloatArray, cfg: SupportConfig, rng: np.random.Generator) 
     return Plane(normal, float(centre @ normal), int(inl.sum()))
 
 
-def fit_planes(points: FloatArray, cfg: SupportConfig, max_planes: int = 2) -> list[Plane]:
-    """Up to ``max_planes`` support planes found one after the other (inliers removed), largest first."""
+def fit_table(points: FloatArray, cfg: SupportConfig) -> Plane | None:
+    """The table plane from base-frame points (n, 3) (an even subset of at most ``ransac_points``).
+
+    RANSAC finds the largest near-horizontal plane; when a second one lies ``RAIL_HEIGHT``
+    (+- ``ransac_threshold``) below it, the first was the rail tops (a view of mostly
+    rails) and the second is the table.
+    """
+    if len(points) > cfg.ransac_points:
+        points = points[np.linspace(0, len(points) - 1, cfg.ransac_points).astype(np.intp)]
     rng = np.random.default_rng(cfg.seed)
-    planes: list[Plane] = []
-    rest = points
-    for _ in range(max_planes):
-        plane = fit_plane(rest, cfg, rng)
-        if plane is None:
-            break
-        planes.append(plane)
-        rest = rest[np.abs(plane.height(rest)) >= cfg.ransac_threshold]
-    return planes
+    first = fit_plane(points, cfg, rng)
+    if first is None:
+        return None
+    rest = points[np.abs(first.height(points)) >= cfg.ransac_threshold]
+    second = fit_plane(rest, cfg, rng)
+    if second is not None:
+        # how far the second plane's inliers lie above the first: -RAIL_HEIGHT if it is the table under rail tops
+        below = float(np.mean(first.height(rest[np.abs(second.height(rest)) < cfg.ransac_threshold])))
+        if abs(below + wc.RAIL_HEIGHT) < cfg.ransac_threshold:
+            return second
+    return first
 
 
-def plane_support_mask(points: FloatArray, planes: list[Plane], cfg: SupportConfig) -> BoolArray:
-    """Points (n, 3) on a fitted plane (``|height| < margin``) or below the lowest one; (n,) bool."""
-    out = np.zeros(len(points), dtype=bool)
-    if not planes:
-        return out
-    for plane in planes:
-        out |= np.abs(plane.height(points)) < cfg.margin
-    lowest = min(planes, key=lambda p: p.offset)
-    return out | (lowest.height(points) < cfg.margin)
+def levelling(plane: Plane) -> FloatArray:
+    """``T_level_base`` (4, 4): the rigid motion that puts ``plane`` onto the known table top ``z = TABLE_TOP_Z``.
 
-
-def plane_under(points: FloatArray, planes: list[Plane], cfg: SupportConfig) -> Plane | None:
-    """The highest fitted plane that the object points (n, 3) rest on (their 5th height percentile >= 0)."""
-    best: Plane | None = None
-    best_level = -np.inf
-    for plane in planes:
-        h = plane.height(points)
-        level = -float(np.percentile(h, 5))  # how far up the plane reaches into the object
-        if float(np.percentile(h, 5)) >= -cfg.margin and level > best_level:
-            best, best_level = plane, level
-    return best
+    The rotation turns the plane normal ``n`` onto +z about ``n x e_z`` (the smallest turn),
+    then the plane is shifted along z; ``p_level = T_level_base p_base``.
+    """
+    n = plane.normal
+    axis = np.cross(n, [0.0, 0.0, 1.0])
+    s, c = float(np.linalg.norm(axis)), float(n[2])
+    R = np.eye(3) if s < 1e-12 else rotation_about_axis(axis / s, float(np.arctan2(s, c)))
+    T = np.eye(4)
+    T[:3, :3] = R
+    # a point on the plane, p0 = offset * n, must land at z = TABLE_TOP_Z
+    T[2, 3] = wc.TABLE_TOP_Z - float((R @ (plane.offset * n))[2])
+    return T

@@ -10,7 +10,15 @@ import pytest
 from datagen import workcell as wc
 from datagen.depth_noise import apply_depth_noise
 from geometry.camera import look_at, project
-from geometry.transforms import invert_transform, rotation_about_z, transform_from, transform_points, wrap_angle, yaw_of
+from geometry.transforms import (
+    invert_transform,
+    rotation_about_axis,
+    rotation_about_z,
+    transform_from,
+    transform_points,
+    wrap_angle,
+    yaw_of,
+)
 from pose.clamp_model import clamp_model
 from pose.config import FitConfig, RobustConfig, SupportConfig
 from pose.dataset import load_split
@@ -19,15 +27,25 @@ from pose.robust import height_profile_sign, trimmed_centre
 from tests.pose.synthetic import clamp_at, render_depth, workcell_meshes
 
 
-def _scene(T_base_object: np.ndarray, K: np.ndarray, eye: tuple[float, float, float]) -> tuple:
-    """Ray-cast depth of the workcell with one clamp, T_base_camera and the clamp's box."""
-    T_bc = look_at(eye, T_base_object[:3, 3])
-    verts = transform_points(T_base_object, clamp_model().vertices)
+def _scene(
+    T_base_object: np.ndarray, K: np.ndarray, eye: tuple[float, float, float], T_world: np.ndarray | None = None
+) -> tuple:
+    """Ray-cast depth of the workcell with one clamp, T_base_camera and the clamp's box.
+
+    ``T_world`` moves the whole workcell (table, rails and clamp) away from where the model says it is.
+    """
+    T_world = np.eye(4) if T_world is None else T_world
+    T_true = T_world @ T_base_object
+    T_bc = look_at(eye, T_true[:3, 3])
+    verts = transform_points(T_true, clamp_model().vertices)
     uv = project(transform_points(invert_transform(T_bc), verts), K)
     x1, y1 = np.floor(uv.min(axis=0))
     x2, y2 = np.ceil(uv.max(axis=0)) + 1
-    window = (int(y1) - 12, int(y2) + 12, int(x1) - 12, int(x2) + 12)
-    depth = render_depth([*workcell_meshes(), clamp_at(T_base_object)], K, T_bc, 640, 480, window)
+    # rays around the clamp: enough table for RANSAC to find it
+    cu, cv = int((x1 + x2) / 2), int((y1 + y2) / 2)
+    window = (max(0, cv - 70), min(480, cv + 70), max(0, cu - 90), min(640, cu + 90))
+    meshes = [m.apply_transform(T_world) for m in [*workcell_meshes(), clamp_at(T_base_object)]]
+    depth = render_depth(meshes, K, T_bc, 640, 480, window)
     return depth, T_bc, np.array([x1, y1, x2, y2])
 
 
@@ -65,7 +83,7 @@ def test_robust_recovers_a_synthetic_clamp(
     # the table found by RANSAC instead of the workcell model
     cfg = RobustConfig(support=SupportConfig(table="ransac"))
     (fitted,) = estimate([(box, 0.8, category)], depth, K, T_bc, config=cfg)
-    assert np.linalg.norm(fitted.position - T_true[:3, 3]) < 1e-3
+    assert np.linalg.norm(fitted.position - T_true[:3, 3]) < 3e-4
 
 
 def test_height_profile_points_to_the_lever() -> None:
@@ -135,3 +153,22 @@ def test_unknown_category_tries_every_resting_pose(camera: tuple[np.ndarray, np.
         (pose,) = estimate([(box, 0.8, category)], depth, K, T_bc, config=cfg)
         assert pose.info["resting_pose"] == name
         assert np.linalg.norm(pose.position - T_true[:3, 3]) < 3e-4
+
+
+def test_ransac_finds_a_table_that_is_not_where_the_model_says(camera: tuple[np.ndarray, np.ndarray]) -> None:
+    K, _ = camera
+    R_s, z_s, name = _resting(3)
+    T_model = transform_from(rotation_about_z(1.1) @ R_s, [0.43, -0.25, z_s])
+    # the real table stands 6 mm higher and leans by 1 degree (about an axis through the clamp)
+    c = np.array([0.43, -0.25, 0.0])
+    lean = transform_from(rotation_about_axis([1.0, 0.3, 0.0], np.radians(1.0)), np.zeros(3))
+    T_world = transform_from(np.eye(3), c + [0.0, 0.0, 0.006]) @ lean @ transform_from(np.eye(3), -c)
+    depth, T_bc, box = _scene(T_model, K, (0.25, 0.1, 0.6), T_world)
+    T_true = T_world @ T_model
+    (known,) = estimate([(box, 0.8, 2)], depth, K, T_bc)
+    cfg = RobustConfig(support=SupportConfig(table="ransac"))
+    (fitted,) = estimate([(box, 0.8, 2)], depth, K, T_bc, config=cfg)
+    assert fitted.info["resting_pose"] == name
+    assert np.linalg.norm(fitted.position - T_true[:3, 3]) < 5e-4
+    assert np.linalg.norm(known.position - T_true[:3, 3]) > 4e-3  # the workcell model puts it 6 mm too low
+    assert abs(fitted.info["support_z"] - 0.006) < 5e-4

@@ -5,16 +5,9 @@ from __future__ import annotations
 import numpy as np
 
 from datagen import workcell as wc
+from geometry.transforms import transform_points
 from pose.config import SupportConfig
-from pose.support import (
-    RAIL_TOP_Z,
-    Plane,
-    fit_planes,
-    known_support_height,
-    known_support_mask,
-    plane_support_mask,
-    plane_under,
-)
+from pose.support import RAIL_TOP_Z, Plane, fit_table, known_support_height, known_support_mask, levelling
 
 
 def test_known_support_height_and_mask() -> None:
@@ -34,36 +27,58 @@ def test_known_support_height_and_mask() -> None:
     np.testing.assert_array_equal(known_support_mask(pts, cfg), [True, False, True, False, True])
 
 
-def test_ransac_recovers_two_parallel_planes_exactly() -> None:
+def _plane_points(rng: np.random.Generator, n: np.ndarray, offset: float, half: float, k: int) -> np.ndarray:
+    xy = rng.uniform(-half, half, (k, 2))
+    return np.column_stack([xy, (offset - xy @ n[:2]) / n[2]])  # n . p = offset
+
+
+def test_ransac_finds_the_table_exactly() -> None:
     rng = np.random.default_rng(4)
     n = np.array([0.02, -0.03, 1.0])
     n /= np.linalg.norm(n)
-    xy = rng.uniform(-0.05, 0.05, (600, 2))
-    low = np.column_stack([xy, (0.1 - n[:2] @ xy.T) / n[2]])  # n . p = 0.1
-    xy2 = rng.uniform(-0.02, 0.02, (300, 2))
-    high = np.column_stack([xy2, (0.112 - n[:2] @ xy2.T) / n[2]])  # 12 mm higher
-    clutter = rng.uniform([-0.05, -0.05, 0.13], [0.05, 0.05, 0.16], (40, 3))
-    planes = fit_planes(np.vstack([low, high, clutter]), SupportConfig())
-    assert len(planes) == 2
-    np.testing.assert_allclose(planes[0].normal, n, atol=1e-9)
-    assert abs(planes[0].offset - 0.1) < 1e-9 and planes[0].inliers == 600
-    assert abs(planes[1].offset - 0.112) < 1e-9 and planes[1].inliers == 300
-    obj = np.array([[0.0, 0.0, 0.125], [0.001, 0.0, 0.13]])
-    assert plane_under(obj, planes, SupportConfig()) is planes[1]
+    table = _plane_points(rng, n, 0.004, 0.2, 3000)
+    clutter = rng.uniform([-0.2, -0.2, 0.02], [0.2, 0.2, 0.2], (500, 3))
+    plane = fit_table(np.vstack([table, clutter]), SupportConfig())
+    assert plane is not None and plane.inliers == 3000
+    np.testing.assert_allclose(plane.normal, n, atol=1e-9)
+    assert abs(plane.offset - 0.004) < 1e-9
+
+
+def test_ransac_prefers_the_table_under_a_view_of_rail_tops() -> None:
+    rng = np.random.default_rng(5)
+    n = np.array([0.0, 0.0, 1.0])
+    rails = _plane_points(rng, n, wc.RAIL_HEIGHT, 0.1, 3000)
+    table = _plane_points(rng, n, 0.0, 0.1, 1500)
+    plane = fit_table(np.vstack([rails, table]), SupportConfig())
+    assert plane is not None and abs(plane.offset) < 1e-9 and plane.inliers == 1500
+    # a second plane at another height is not mistaken for the table
+    shelf = _plane_points(rng, n, -0.05, 0.1, 1500)
+    plane = fit_table(np.vstack([rails, shelf]), SupportConfig())
+    assert plane is not None and abs(plane.offset - wc.RAIL_HEIGHT) < 1e-9
 
 
 def test_ransac_rejects_steep_planes_and_too_few_points() -> None:
-    rng = np.random.default_rng(5)
-    yz = rng.uniform(-0.05, 0.05, (300, 2))
-    wall = np.column_stack([np.full(300, 0.2), yz])
-    assert fit_planes(wall, SupportConfig()) == []
-    assert fit_planes(wall[:10], SupportConfig()) == []
+    rng = np.random.default_rng(6)
+    yz = rng.uniform(-0.2, 0.2, (3000, 2))
+    wall = np.column_stack([np.full(3000, 0.2), yz])
+    assert fit_table(wall, SupportConfig()) is None
+    assert fit_table(_plane_points(rng, np.array([0.0, 0.0, 1.0]), 0.0, 0.1, 100), SupportConfig()) is None
 
 
-def test_plane_support_mask_and_frame() -> None:
-    table = Plane(np.array([0.0, 0.0, 1.0]), 0.0)
+def test_levelling_puts_the_plane_on_the_table_top() -> None:
+    n = np.array([0.01, 0.02, 1.0])
+    n /= np.linalg.norm(n)
+    plane = Plane(n, 0.007)
+    T = levelling(plane)
+    pts = _plane_points(np.random.default_rng(7), n, 0.007, 0.3, 50)
+    lev = transform_points(T, pts)
+    np.testing.assert_allclose(lev[:, 2], wc.TABLE_TOP_Z, atol=1e-12)
+    np.testing.assert_allclose(T[:3, :3] @ n, [0.0, 0.0, 1.0], atol=1e-12)
+    np.testing.assert_array_equal(levelling(Plane(np.array([0.0, 0.0, 1.0]), 0.0)), np.eye(4))
+
+
+def test_plane_frame() -> None:
     rail = Plane(np.array([0.0, 0.0, 1.0]), 0.012)
-    pts = np.array([[0, 0, 0.001], [0, 0, -0.01], [0, 0, 0.006], [0, 0, 0.0125], [0, 0, 0.02]])
-    np.testing.assert_array_equal(plane_support_mask(pts, [table, rail], SupportConfig()), [1, 1, 0, 1, 0])
     T = rail.frame(np.array([0.3, 0.2, 0.05]))
     np.testing.assert_allclose(T, [[1, 0, 0, 0.3], [0, 1, 0, 0.2], [0, 0, 1, 0.012], [0, 0, 0, 1]], atol=1e-15)
+    np.testing.assert_allclose(rail.height(np.array([[0.0, 0.0, 0.02]])), [0.008])
