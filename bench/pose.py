@@ -9,7 +9,8 @@ scenes: labels and colour images are identical, only the depth differs), into
 data/pose_test_noisy and data/pose_test_clean (generated when missing, reused
 otherwise).  For ground-truth boxes and, when the detector's weights exist, for
 detector boxes, it prints position error (mean, median, 95th percentile; per axis)
-and yaw error of every method, and checks the robust method against the targets
+and yaw error of every method (plus the robust method with the table plane found by
+RANSAC instead of taken from the workcell model, noise on), and checks the robust method against the targets
 with noise on: median position error <= 2 mm, 95th percentile <= 5 mm, median yaw
 error <= 3 degrees.
 """
@@ -26,7 +27,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from datagen.config import GenConfig  # noqa: E402
 from datagen.generate import generate  # noqa: E402
 from pose.cli import evaluate_datasets  # noqa: E402
-from pose.config import RobustConfig  # noqa: E402
+from pose.config import RobustConfig, SupportConfig  # noqa: E402
 from pose.estimate import METHODS  # noqa: E402
 from pose.evaluate import format_table  # noqa: E402
 
@@ -72,6 +73,12 @@ def main() -> int:
         )
     t0 = time.perf_counter()
     rows, _ = evaluate_datasets(datasets, "test", METHODS, boxes, a.weights, RobustConfig(), a.limit)
+    # the table height not trusted: the table plane found by RANSAC in each image (noise on)
+    ransac = RobustConfig(support=SupportConfig(table="ransac"))
+    extra, _ = evaluate_datasets(datasets[:1], "test", ["robust"], boxes, a.weights, ransac, a.limit)
+    for r in extra:
+        r["method"] = "robust+ransac"
+    rows += extra
     print(f"\nbench/pose: {time.perf_counter() - t0:.0f} s for {len(rows)} rows")
     print(format_table(rows))
     print("\nper row: clamps, boxes, boxes matching no clamp, skipped, ms per box; median |e|/std, share within 2 std")
@@ -80,7 +87,7 @@ def main() -> int:
         cal = r["std_calibration"]
         std = "" if cal["within_2_std"] is None else f"{cal['median_abs_error_over_std']:.2f} {cal['within_2_std']:.2f}"
         print(
-            f"  {r['noise']:<7}{r['boxes']:<10}{r['method']:<14}{r['truths']:>5}{r['detections']:>6}"
+            f"  {r['noise']:<7}{r['boxes']:<10}{r['method']:<15}{r['truths']:>5}{r['detections']:>6}"
             f"{r['unmatched_detections']:>5}{r['skipped']:>5}{r['ms_per_detection']:>7.0f}  {std:<11} {reasons}"
         )
     print(f"\ntargets with noise on (robust): median <= {TARGETS['median']} mm, p95 <= {TARGETS['p95']} mm, "

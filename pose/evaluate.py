@@ -133,7 +133,7 @@ def _f(v: float | None, digits: int = 2) -> str:
 def format_table(rows: list[dict[str, Any]]) -> str:
     """The error table: one line per (noise, boxes, method) row of :func:`summarize` output plus labels."""
     head = (
-        f"{'noise':<7}{'boxes':<10}{'method':<14}{'n':>5}{'skip':>5}"
+        f"{'noise':<7}{'boxes':<10}{'method':<15}{'n':>5}{'skip':>5}"
         f"{'pos mean':>10}{'median':>8}{'p95':>8}"
         f"{'|x| med/p95':>14}{'|y| med/p95':>14}{'|z| med/p95':>14}"
         f"{'yaw med':>9}{'p95':>8}{'rot med':>9}"
@@ -143,7 +143,7 @@ def format_table(rows: list[dict[str, Any]]) -> str:
         p, ax = r["position_mm"], r["axis_mm"]
         axes = "".join(f"{_f(ax[k]['median']) + '/' + _f(ax[k]['p95']):>14}" for k in "xyz")
         lines.append(
-            f"{r['noise']:<7}{r['boxes']:<10}{r['method']:<14}{r['n']:>5}{r['skipped']:>5}"
+            f"{r['noise']:<7}{r['boxes']:<10}{r['method']:<15}{r['n']:>5}{r['skipped']:>5}"
             f"{_f(p['mean']):>10}{_f(p['median']):>8}{_f(p['p95']):>8}{axes}"
             f"{_f(r['yaw_deg']['median']):>9}{_f(r['yaw_deg']['p95']):>8}{_f(r['rotation_deg']['median']):>9}"
         )
