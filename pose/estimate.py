@@ -130,6 +130,14 @@ def estimate_detailed(
     cfg = config or RobustConfig()
     if method == "robust_noicp":
         cfg = replace(cfg, fit=replace(cfg.fit, icp=False))
+    if cfg.support.table not in ("known", "ransac"):
+        raise PoseError(f"support table {cfg.support.table!r}: expected 'known' (workcell model) or 'ransac'")
+    dets = []
+    for i, item in enumerate(detections):
+        try:
+            dets.append(as_detection(item, i))
+        except ValueError as exc:
+            raise PoseError(str(exc)) from None
     poses: list[ObjectPose] = []
     skipped: list[Skipped] = []
     T_level_base: FloatArray | None = None
@@ -139,16 +147,12 @@ def estimate_detailed(
         plane = fit_table(transform_points(view.T_base_camera, pts), cfg.support)
         if plane is None:
             reason = f"no near-horizontal table plane found in the depth image (RANSAC, {len(pts)} points)"
-            return [], [Skipped(i, reason) for i in range(len(detections))]
+            return [], [Skipped(i, reason) for i in range(len(dets))]
         T_level_base = levelling(plane)
         view = DepthView(
             view.depth, view.K, T_level_base @ view.T_base_camera, view.T_camera_base @ invert_transform(T_level_base)
         )
-    for i, item in enumerate(detections):
-        try:
-            det = as_detection(item, i)
-        except ValueError as exc:
-            raise PoseError(str(exc)) from None
+    for i, det in enumerate(dets):
         problem = box_problem(det.bbox_xyxy, view.width, view.height)
         if problem is None and det.mask is not None and det.mask.shape != view.depth.shape:
             problem = f"mask shape {det.mask.shape} differs from the depth image's {view.depth.shape}"

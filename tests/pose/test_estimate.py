@@ -170,3 +170,18 @@ def test_as_detection_accepts_detector_tuples() -> None:
     det = as_detection((np.array([1, 2, 3, 4], dtype=np.float32), np.float32(0.5), np.int64(2)))
     assert det.category_id == 2 and det.score == 0.5 and det.mask is None
     np.testing.assert_array_equal(det.bbox_xyxy, [1.0, 2.0, 3.0, 4.0])
+
+
+def test_ransac_without_a_table_in_view_skips_with_the_reason(scene: tuple) -> None:
+    from pose.config import RobustConfig, SupportConfig
+
+    depth, K, T, box = scene
+    few = np.zeros_like(depth)
+    b = box.astype(int)
+    few[b[1] : b[3], b[0] : b[2]] = depth[b[1] : b[3], b[0] : b[2]]  # the clamp and a little table only
+    cfg = RobustConfig(support=SupportConfig(table="ransac"))
+    poses, skipped = estimate_detailed([(box, 0.9, 1), (box, 0.8, 2)], few, K, T, config=cfg)
+    assert poses == [] and [s.detection_index for s in skipped] == [0, 1]
+    assert "no near-horizontal table plane found in the depth image" in skipped[0].reason
+    with pytest.raises(PoseError, match="support table 'level'"):
+        estimate([(box, 0.9, 1)], depth, K, T, config=RobustConfig(support=SupportConfig(table="level")))
