@@ -24,7 +24,7 @@ from torchvision.ops import batched_nms
 from detector import augment
 from detector.boxes import boxes_to_source
 from detector.checkpoint import categories_of, load_checkpoint, net_from_checkpoint, post_of
-from detector.config import PostprocessConfig
+from detector.config import DetectorError, PostprocessConfig
 from detector.data import Category, check_image
 from detector.model import YoloNet, fuse_batchnorm
 
@@ -105,6 +105,8 @@ class Detector:
     @classmethod
     def load(cls, weights: str | Path = DEFAULT_WEIGHTS, device: str | None = None) -> Detector:
         """Load a checkpoint (checked: format, architecture, class list); CUDA if present unless ``device``."""
+        if device is not None and device.startswith("cuda") and not torch.cuda.is_available():
+            raise DetectorError(f"device {device!r}: CUDA is not available on this machine")
         ckpt = load_checkpoint(weights)
         net = net_from_checkpoint(ckpt, str(weights))
         dev = device or ("cuda" if torch.cuda.is_available() else "cpu")

@@ -160,3 +160,26 @@ def test_loader_workers_do_not_deadlock_after_opencv_ran_threaded(toy_data: Path
     ds = EvalDataset(load_split(toy_data, "val").records, (128, 96))
     loader = torch.utils.data.DataLoader(ds, batch_size=2, num_workers=2, collate_fn=collate, timeout=60)
     assert sum(len(b["meta"]) for b in loader) == 4
+
+
+def test_images_of_another_size_are_fitted_with_their_boxes(toy_data: Path, tmp_path: Path) -> None:
+    root = copy_data(toy_data, tmp_path / "d")
+    coco = json.loads((root / "annotations" / "train.json").read_text())
+    im = coco["images"][0]
+    path = root / im["file_name"]
+    cv2.imwrite(str(path), cv2.resize(cv2.imread(str(path)), (256, 192), interpolation=cv2.INTER_NEAREST))
+    im.update(width=256, height=192)
+    for a in coco["annotations"]:
+        if a["image_id"] == im["id"]:
+            a["bbox"] = [2 * v for v in a["bbox"]]
+    (root / "annotations" / "train.json").write_text(json.dumps(coco))
+    big = load_split(root, "train")
+    small = load_split(toy_data, "train")
+    assert big.records[0].width == 256
+    item = EvalDataset(big.records, (128, 96))[0]
+    assert item["scale"] == 0.5 and item["pad"] == (0.0, 0.0) and item["size"] == (256, 192)
+    flat = AugmentConfig(mosaic=0.0, scale=0.0, translate=0.0, fliplr=0.0, hsv_h=0.0, hsv_s=0.0, hsv_v=0.0)
+    got = TrainDataset(big, (128, 96), flat, 0)[0]
+    ref = TrainDataset(small, (128, 96), flat, 0)[0]
+    np.testing.assert_allclose(got["boxes"], ref["boxes"], atol=1e-4)
+    assert np.abs(got["image"].astype(int) - ref["image"].astype(int)).mean() < 3
