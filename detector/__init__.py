@@ -53,7 +53,19 @@ export      ONNX export checked against PyTorch with onnxruntime
 toyset      a small drawn data set in the same COCO contract, for tests and smoke runs
 """
 
+from __future__ import annotations
+
+from typing import Any
+
 from detector.config import DetectorError
-from detector.inference import DEFAULT_WEIGHTS, Detector
 
 __all__ = ["DEFAULT_WEIGHTS", "Detector", "DetectorError"]
+
+
+def __getattr__(name: str) -> Any:
+    # torch is imported on first use, so that ``python -m detector`` can set OpenMP's environment first
+    if name in ("Detector", "DEFAULT_WEIGHTS"):
+        from detector import inference
+
+        return getattr(inference, name)
+    raise AttributeError(f"module 'detector' has no attribute {name!r}")

@@ -370,8 +370,31 @@ def run_training(
         raise DetectorError(f"--epochs and --batch must be >= 1, got {tc.epochs}, {tc.batch}")
     if tc.batch % dd.world:
         raise DetectorError(f"--batch {tc.batch} must be divisible by the {dd.world} torchrun processes")
+    threads_before = torch.get_num_threads()
     if tc.threads > 0:
         torch.set_num_threads(tc.threads)
+    try:
+        return _train(
+            data, out, cfgs, state, ckpt if state is not None else {}, dd, dev, train_split, val_split, progress
+        )
+    finally:
+        torch.set_num_threads(threads_before)
+
+
+def _train(
+    data: Path,
+    out: Path,
+    cfgs: Configs,
+    state: dict[str, Any] | None,
+    ckpt: dict[str, Any],
+    dd: Dist,
+    dev: torch.device,
+    train_split: str,
+    val_split: str,
+    progress: bool,
+) -> dict[str, Any]:
+    """The body of :func:`run_training` once arguments and run folder are checked."""
+    tc = cfgs.train
 
     train_data = load_split(data, train_split)
     val_data = load_split(data, val_split)

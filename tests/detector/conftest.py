@@ -12,8 +12,18 @@ from detector.config import AugmentConfig, TrainConfig
 from detector.toyset import write_toyset
 from detector.train import Configs, run_training
 
-# One thread: on a busy 2-core machine two OpenMP threads stall each other; one leaves a core to the rest.
-torch.set_num_threads(1)
+
+@pytest.fixture(scope="package", autouse=True)
+def one_torch_thread():
+    """One thread: on a busy 2-core machine two OpenMP threads stall each other; one leaves a core to the rest.
+
+    Training runs set their own ``threads=1`` and restore the count afterwards.
+    """
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
 
 NO_AUGMENT = AugmentConfig(mosaic=0.0, scale=0.0, translate=0.0, fliplr=0.0, hsv_h=0.0, hsv_s=0.0, hsv_v=0.0)
 
