@@ -10,6 +10,7 @@ loose objects, and consumed by any renderer (:mod:`datagen.render_sapien`).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import shapely.geometry as sg
@@ -23,7 +24,7 @@ from geometry.camera import look_at
 from geometry.quaternions import matrix_from_quaternion
 from geometry.transforms import rotation_about_axis, rotation_about_z, transform_from
 
-CATEGORIES = ({"id": 1, "name": "clamp_on_rail"}, {"id": 2, "name": "clamp_off_rail"})
+CATEGORIES: tuple[dict[str, Any], ...] = ({"id": 1, "name": "clamp_on_rail"}, {"id": 2, "name": "clamp_off_rail"})
 """COCO categories of the dataset (ids are part of the output contract)."""
 
 

@@ -73,20 +73,30 @@ def grasp_pose(obj: ObjectPose, config: GraspConfig | None = None, reference_yaw
     ValueError
         If the pose has no orientation (the box-centre baseline) or is not rigid.
     """
-    cfg = config or GraspConfig()
     if not obj.has_yaw:
         raise ValueError(f"grasp_pose: the {obj.method!r} pose has no orientation; use the robust method")
     T = check_transform(obj.T_base_object, "T_base_object")
+    return grasp_of_transform(T, float(obj.info.get("support_z", T[2, 3])), config, reference_yaw)
+
+
+def grasp_of_transform(
+    T_base_object: FloatArray,
+    support_z: float,
+    config: GraspConfig | None = None,
+    reference_yaw: float = HOME_TCP_YAW,
+) -> FloatArray:
+    """``T_base_tcp`` (4, 4) of the top-down grasp of a clamp at ``T_base_object`` (4, 4) resting on a
+    surface at height ``support_z`` (m); the functional core of :func:`grasp_pose`."""
+    cfg = config or GraspConfig()
+    T = np.asarray(T_base_object, dtype=np.float64)
     R = T[:3, :3]
     x_h = R[:2, 0]
     across = np.array([-x_h[1], x_h[0]]) if np.linalg.norm(x_h) > 0.5 else R[:2, 1]
     if np.linalg.norm(across) < 1e-6:
         across = np.array([0.0, 1.0])
     c = transform_points(T, np.array([0.0, 0.0, cfg.grasp_height]))
-    support_z = float(obj.info.get("support_z", T[2, 3]))
-    centre = transform_points(
-        T, np.array([0.0, 0.0, 0.5 * wc.CLAMP_BASE_HEIGHT])
-    )  # the hand closes over the base block
+    # the hand closes over the base block
+    centre = transform_points(T, np.array([0.0, 0.0, 0.5 * wc.CLAMP_BASE_HEIGHT]))
     z = max(float(c[2]), support_z + FINGERTIP_REACH + cfg.fingertip_clearance)
     return grasp_frame(across, np.array([centre[0], centre[1], z]), reference_yaw)
 

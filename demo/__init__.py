@@ -1,0 +1,24 @@
+"""demo: the end-to-end simulated workstation cleanup that ``make demo`` runs.
+
+It wires the toolkit's parts together the way a user would: it calibrates the
+workstation camera (calibration), teaches and learns the pick and place skills
+(learning, from the simulated teacher's demonstrations), sees the table
+through the detector and the pose estimator (detector, pose), and executes
+adapted trajectories on the simulated Panda (datagen's workcell and robot,
+PhysX contacts and a real parallel gripper).  It counts a success only when
+the simulation shows the clamp inside the bin.
+
+Modules
+-------
+teacher     simulated kinesthetic demonstrations of picking and placing
+skills      demonstrations -> skill files (learning.fit_skill)
+world       physics + rendering of the workcell, the robot and its camera
+perception  calibration through the calibration CLI; detector + pose estimation
+motion      TCP paths -> IK joint paths with speed limits
+pipeline    the cleanup loop and its report
+report      the printed table, the before/after PNG and the rerun recording
+
+Frames: the world frame is the robot base frame (z up, metres); every pose is
+a 4x4 ``T_base_<frame>``.  The demo owns no maths and no file formats of its
+own beyond report.json; ground truth is used only to report errors.
+"""

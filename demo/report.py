@@ -1,0 +1,96 @@
+"""What the demo shows a person: a table of attempts, pictures and a rerun recording."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+from datagen.io import write_png_atomic
+from demo.pipeline import Report
+from geometry.camera import depth_to_points
+from geometry.transforms import transform_points
+
+
+def format_report(report: Report) -> str:
+    """A plain-text summary: calibration, every attempt, the count."""
+    lines = [
+        f"calibration: camera pose error {report.calibration.get('rotation_deg', float('nan')):.3f} deg, "
+        f"{report.calibration.get('translation_mm', float('nan')):.2f} mm "
+        f"(hand-eye from {report.calibration.get('poses', 0):.0f} chessboard views)",
+        f"{'#':>2} {'clamp':<14} {'detected as':<15} {'score':>5} {'pos err mm':>10} {'yaw err deg':>11}  outcome",
+    ]
+    for i, a in enumerate(report.attempts, 1):
+        lines.append(
+            f"{i:>2} {a.target:<14} {a.category:<15} {a.score:>5.2f} {a.position_error_mm:>10.1f} "
+            f"{a.yaw_error_deg:>11.1f}  {a.outcome}"
+        )
+    lines.append(
+        f"placed {report.placed} of {report.clamps} clamps in the bin in {len(report.attempts)} attempts "
+        f"({report.sim_seconds:.0f} s simulated, {report.wall_seconds:.0f} s wall)"
+    )
+    return "\n".join(lines)
+
+
+def side_by_side(before: np.ndarray, after: np.ndarray) -> np.ndarray:
+    """Two RGB images next to each other, labelled 'before' and 'after'."""
+    out = np.hstack([before, after]).copy()
+    for x, text in ((8, "before"), (before.shape[1] + 8, "after")):
+        cv2.putText(out, text, (x, 22), cv2.FONT_HERSHEY_SIMPLEX, 0.7, (255, 255, 255), 2, cv2.LINE_AA)
+    return out
+
+
+def write_picture(path: Path, before: np.ndarray, after: np.ndarray) -> Path:
+    """Write the before/after picture (PNG)."""
+    write_png_atomic(path, side_by_side(before, after))
+    return path
+
+
+def write_recording(path: Path, frames: list[dict[str, Any]], trace: list[tuple[float, np.ndarray]]) -> Path:
+    """A rerun recording: per attempt the camera view, depth points, estimated and true clamp frames and
+    planned paths; the executed TCP path on the ``sim_time`` timeline."""
+    import rerun as rr
+
+    tmp = path.with_name(f".tmp-{path.name}")
+    rec = rr.RecordingStream("tidybot-demo")
+    rec.save(str(tmp))
+    rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+    for k, f in enumerate(frames):
+        rec.set_time("attempt", sequence=k)
+        T, K = f["T_base_camera"], f["K"]
+        rec.log("world/camera", rr.Transform3D(translation=T[:3, 3], mat3x3=T[:3, :3]))
+        h, w = f["rgb"].shape[:2]
+        rec.log(
+            "world/camera/image", rr.Pinhole(image_from_camera=K, resolution=[w, h], camera_xyz=rr.ViewCoordinates.RDF)
+        )
+        rec.log("world/camera/image", rr.Image(f["rgb"]))
+        pts, pix = depth_to_points(f["depth"], K)
+        keep = np.linspace(0, len(pts) - 1, min(len(pts), 40000)).astype(int)
+        rec.log(
+            "world/points",
+            rr.Points3D(transform_points(T, pts[keep]), colors=f["rgb"][pix[keep, 0], pix[keep, 1]], radii=0.0015),
+        )
+        rec.log("world/estimated", rr.Clear(recursive=True))
+        for i, Te in enumerate(f["estimated"]):
+            rec.log(
+                f"world/estimated/{i}",
+                rr.Transform3D(translation=Te[:3, 3], mat3x3=Te[:3, :3]),
+                rr.TransformAxes3D(0.04),
+            )
+        for name, Tt in f["truth"].items():
+            rec.log(
+                f"world/true/{name}",
+                rr.Transform3D(translation=Tt[:3, 3], mat3x3=Tt[:3, :3]),
+                rr.TransformAxes3D(0.025),
+            )
+        for name, positions in f.get("plans", {}).items():
+            rec.log(f"world/plan/{name}", rr.LineStrips3D([positions]))
+    for t, p in trace:
+        rec.set_time("sim_time", duration=float(t))
+        rec.log("world/tcp", rr.Points3D([p], radii=0.004))
+    rec.flush()
+    rec.disconnect()
+    tmp.replace(path)
+    return path

@@ -1,0 +1,44 @@
+"""Teach the pick and place skills: simulated demonstrations in, learned skill files out."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from demo.teacher import TeacherConfig, pick_demonstrations, place_demonstrations
+from learning.demonstrations import write_demonstrations
+from learning.skill import Skill, SkillConfig, fit_skill
+from learning.skill_file import load_skill, save_skill
+
+
+@dataclass(frozen=True)
+class Skills:
+    """The two learned skills of the workstation task."""
+
+    pick: Skill  # in the frame "approach": approach a clamp and reach its grasp
+    place: Skill  # in the frame "bin": carry a lifted clamp over the bin
+
+
+LENGTH_SCALE = 0.25
+"""KMP length scale (phase units) of both skills: long enough that the start via point (wherever the
+hand is) blends smoothly into the learned motion, as the thesis found necessary (section 3.2.3)."""
+
+
+def teach(out: Path, teacher: TeacherConfig | None = None, ik: object | None = None) -> Skills:
+    """Record demonstrations into ``out/demos/{pick,place}``, learn both skills, save them as skill files."""
+    teacher = teacher or TeacherConfig()
+    pick_demos = pick_demonstrations(teacher, ik)
+    place_demos = place_demonstrations(teacher, ik)
+    for name, demos in (("pick", pick_demos), ("place", place_demos)):
+        (out / "demos" / name).mkdir(parents=True, exist_ok=True)
+        write_demonstrations(out / "demos" / name, demos, overwrite=True)
+    pick = fit_skill(pick_demos, SkillConfig(frame="approach", length_scale=LENGTH_SCALE))
+    place = fit_skill(place_demos, SkillConfig(frame="bin", length_scale=LENGTH_SCALE))
+    save_skill(out / "pick.npz", pick, overwrite=True)
+    save_skill(out / "place.npz", place, overwrite=True)
+    return Skills(pick, place)
+
+
+def load_skills(out: Path) -> Skills:
+    """The skills saved by :func:`teach`."""
+    return Skills(load_skill(out / "pick.npz"), load_skill(out / "place.npz"))

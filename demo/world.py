@@ -1,0 +1,184 @@
+"""The simulated workcell the demo runs in: physics, rendering, the robot and its camera.
+
+A :class:`World` is built from a :class:`datagen.scene.SceneSpec` (the same
+scene descriptions the dataset is made of, so the detector sees the kind of
+images it was trained on) and adds what a dataset does not need: PhysX bodies
+for every object, the Panda as a driven articulation with a working gripper,
+and the fixed workstation camera with the depth-sensor noise model.
+
+Simplification: a rail's collision shape is its solid profile, so the peg of
+a clamp in a rail hole carries no collision shape (the clamp rests on the rail
+top and lifts straight out); every other contact is simulated.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from datagen import assets, robot
+from datagen import workcell as wc
+from datagen.depth_noise import apply_depth_noise
+from datagen.render_sapien import MaterialCache, add_camera, read_depth, read_rgb
+from datagen.scene import ObjectSpec, SceneSpec
+from datagen.vulkan import configure_vulkan
+from geometry.transforms import invert_transform, transform_points
+
+TIMESTEP = 1.0 / 240.0
+"""Physics step (s)."""
+FRICTION = 1.2
+"""Static and dynamic friction of fingers, clamps and surfaces."""
+TRACE_HZ = 20.0
+"""Rate at which the executed TCP path is recorded (Hz)."""
+
+
+@dataclass(frozen=True)
+class Capture:
+    """One picture of the workstation camera."""
+
+    rgb: np.ndarray  # (H, W, 3) uint8
+    depth: np.ndarray  # (H, W) float32, m, with sensor noise; 0 = no reading
+    K: np.ndarray  # (3, 3)
+    T_world_camera: np.ndarray  # (4, 4) the true camera pose (the demo estimates its own)
+
+
+class World:
+    """Physics + rendering of one workstation scene with the Panda and the workstation camera."""
+
+    def __init__(self, spec: SceneSpec, camera: wc.CameraModel, depth_noise: str = "kinect", seed: int = 0) -> None:
+        configure_vulkan()
+        import sapien
+
+        self.spec = spec
+        self.model = camera
+        self.depth_noise = depth_noise
+        self.rng = np.random.default_rng([seed, 99])
+        self.scene = sapien.Scene()
+        self.scene.set_timestep(TIMESTEP)
+        self.material = sapien.physx.PhysxMaterial(FRICTION, FRICTION, 0.0)
+        self.materials = MaterialCache()
+        self.scene.set_ambient_light(list(spec.lighting.ambient))
+        self.scene.add_directional_light(list(spec.lighting.sun_direction), list(spec.lighting.sun_color), shadow=True)
+        for pos, color in spec.lighting.points:
+            self.scene.add_point_light(list(pos), list(color), shadow=False)
+        self.bodies: dict[str, Any] = {}
+        for obj in spec.objects:
+            self.bodies[obj.name] = self._add(obj)
+        self.robot = robot.load_panda(self.scene, robot.HOME_QPOS)
+        for link in self.robot.get_links():
+            link.disable_gravity = True
+            for shape in link.get_collision_shapes():
+                shape.set_physical_material(self.material)
+        self.joints = self.robot.get_active_joints()
+        self.ik_model = self.robot.create_pinocchio_model()
+        self.camera = add_camera(self.scene, "workstation", camera, wc.workstation_camera_pose())
+        self.time = 0.0
+        self._steps = 0
+        self.trace: list[tuple[float, np.ndarray]] = []  # (sim time s, TCP position (3,) m) at TRACE_HZ
+        self.settle(0.5)
+
+    # ------------------------------------------------------------- building
+    def _add(self, obj: ObjectSpec) -> Any:
+        import sapien
+
+        v, f, n, uv = assets.render_arrays(obj.shape, obj.size, obj.material.uv_scale)
+        render = sapien.render.RenderBodyComponent()
+        render.attach(sapien.render.RenderShapeTriangleMesh(v, f, n, uv, self.materials.material(obj.material)))
+        dynamic = obj.shape not in ("table", "rail", "bin")
+        body = sapien.physx.PhysxRigidDynamicComponent() if dynamic else sapien.physx.PhysxRigidStaticComponent()
+        parts = assets.collision_parts(obj.shape, obj.size)
+        if obj.category == "clamp_on_rail":
+            parts = parts[:-1]  # the peg sits in a hole the rail's solid collision profile lacks
+        for part in parts:
+            shape = sapien.physx.PhysxCollisionShapeConvexMesh(
+                np.asarray(part.vertices, np.float32), np.ones(3, np.float32), self.material
+            )
+            shape.set_density(1200.0)
+            body.attach(shape)
+        entity = sapien.Entity()
+        entity.set_name(obj.name)
+        entity.add_component(render)
+        entity.add_component(body)
+        entity.set_pose(sapien.Pose(np.asarray(obj.T_world_object, np.float64)))
+        self.scene.add_entity(entity)
+        return body
+
+    # -------------------------------------------------------------- sensing
+    def capture(self) -> Capture:
+        """A picture from the workstation camera, depth with the sensor-noise model."""
+        self.scene.update_render()
+        self.camera.take_picture()
+        depth = apply_depth_noise(read_depth(self.camera), self.depth_noise, self.rng)
+        return Capture(read_rgb(self.camera), depth, self.model.K(), wc.workstation_camera_pose())
+
+    def pose_of(self, name: str) -> np.ndarray:
+        """True T_world_object (4, 4) of an object right now."""
+        return self.bodies[name].entity.pose.to_transformation_matrix().astype(np.float64)
+
+    def clamp_names(self) -> list[str]:
+        """Names of every clamp in the scene."""
+        return [o.name for o in self.spec.objects if o.shape == "clamp"]
+
+    def over_bin(self, p_world: np.ndarray, margin: float = 0.0) -> bool:
+        """True when a point (3,) lies above or in the bin's outer footprint grown by ``margin`` (m), at any height."""
+        bin_spec = next((o for o in self.spec.objects if o.shape == "bin"), None)
+        if bin_spec is None:
+            return False
+        p = transform_points(invert_transform(self.pose_of("bin")), p_world)
+        return bool(abs(p[0]) < bin_spec.size[0] / 2 + margin and abs(p[1]) < bin_spec.size[1] / 2 + margin)
+
+    def in_bin(self, name: str) -> bool:
+        """True when the object's origin lies inside the bin's inner volume."""
+        bin_spec = next((o for o in self.spec.objects if o.shape == "bin"), None)
+        if bin_spec is None:
+            return False
+        p = transform_points(invert_transform(self.pose_of("bin")), self.pose_of(name)[:3, 3])
+        sx, sy, sz, wall = bin_spec.size
+        return bool(abs(p[0]) < sx / 2 - wall and abs(p[1]) < sy / 2 - wall and -0.005 < p[2] < sz)
+
+    # -------------------------------------------------------------- acting
+    def step(self, n: int = 1) -> None:
+        """Advance physics by ``n`` steps, recording the TCP path at :data:`TRACE_HZ`."""
+        every = int(round(1.0 / (TRACE_HZ * TIMESTEP)))
+        for _ in range(n):
+            self.scene.step()
+            self._steps += 1
+            if self._steps % every == 0:
+                self.trace.append((self._steps * TIMESTEP, self.tcp_pose()[:3, 3]))
+        self.time = self._steps * TIMESTEP
+
+    def settle(self, seconds: float) -> None:
+        """Let physics run for ``seconds`` with the current drive targets."""
+        self.step(int(round(seconds / TIMESTEP)))
+
+    def qpos(self) -> np.ndarray:
+        """Joint positions (9,) now."""
+        return np.asarray(self.robot.get_qpos(), dtype=np.float64)
+
+    def tcp_pose(self) -> np.ndarray:
+        """T_world_tcp (4, 4) measured now."""
+        return robot.find_link(self.robot, robot.TCP_LINK).entity_pose.to_transformation_matrix().astype(np.float64)
+
+    def set_arm_targets(self, q: np.ndarray) -> None:
+        """Drive targets of the 7 arm joints (rad)."""
+        for joint, v in zip(self.joints[: robot.ARM_JOINTS], q[: robot.ARM_JOINTS]):
+            joint.set_drive_target(float(v))
+
+    def set_gripper(self, opening: float) -> None:
+        """Drive target of both fingers (m per finger, 0 closed .. 0.04 open)."""
+        for joint in self.joints[robot.ARM_JOINTS :]:
+            joint.set_drive_target(float(opening))
+
+    def follow(self, joint_path: np.ndarray, times: np.ndarray) -> None:
+        """Track a joint-space path (n, 7 or 9) reaching sample i at ``times[i]`` s, interpolating per step."""
+        path = np.asarray(joint_path, dtype=np.float64)[:, : robot.ARM_JOINTS]
+        t = np.asarray(times, dtype=np.float64)
+        for now in np.arange(0.0, t[-1] + TIMESTEP / 2, TIMESTEP):
+            self.set_arm_targets(np.array([np.interp(now, t, path[:, j]) for j in range(path.shape[1])]))
+            self.step()
+
+    def solve_ik(self, T_world_tcp: np.ndarray, q_init: np.ndarray) -> tuple[np.ndarray, bool]:
+        """IK for a TCP pose (the base frame is the world frame)."""
+        return robot.solve_ik(self.robot, T_world_tcp, q_init, self.ik_model)
