@@ -6,8 +6,8 @@
    ``Detector.detect`` call (letterbox + network + NMS) on a 640x480 image;
 3. training throughput in images/s: optimiser steps (forward, loss with assignment, backward,
    AdamW, EMA) at the default 640x480 and batch, fed by the real data pipeline (mosaic and
-   colour augmentation, ``--workers`` loader processes), on ``--train-data`` if given, else on a
-   drawn 640x480 set (``detector.toyset``) written to a temporary folder;
+   colour augmentation, ``--workers`` loader processes), on ``--train-data`` (default
+   ``data/clamps`` when it exists, else a drawn 640x480 set from ``detector.toyset``);
 4. accuracy of ``--weights`` on the held-out ``--data`` / ``--split`` (pycocotools AP, AP50,
    AP_small, AR100, per class), when both exist; otherwise it says what is missing.
 
@@ -194,10 +194,16 @@ def main() -> int:
     p.add_argument("--split", default="test")
     p.add_argument("--threads", type=int, default=2, help="CPU threads for inference and training (2 = the target)")
     p.add_argument("--runs", type=int, default=50)
-    p.add_argument("--train-data", type=Path, help="data set for the throughput figure (default: a drawn one)")
+    p.add_argument(
+        "--train-data",
+        type=Path,
+        help="data set for the throughput figure (default: data/clamps if present, else drawn)",
+    )
     p.add_argument("--workers", type=int, default=TrainConfig().workers)
     p.add_argument("--train-iters", type=int, default=6)
     a = p.parse_args()
+    if a.train_data is None and (Path("data/clamps") / "annotations" / "train.json").is_file():
+        a.train_data = Path("data/clamps")
     torch.set_num_threads(a.threads)
     cpu = platform.processor() or platform.machine()
     try:

@@ -33,10 +33,18 @@ from detector.model import YoloNet
 FORMAT = "tidybot-detector/1"
 
 
+def _file_mode() -> int:
+    """Permissions of a newly created file under the current umask (mkstemp itself uses 0600)."""
+    umask = os.umask(0)
+    os.umask(umask)
+    return 0o666 & ~umask
+
+
 def atomic_write_bytes(path: Path, data: bytes) -> None:
     """Write ``data`` to a temporary file beside ``path``, then rename it over ``path``."""
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.chmod(tmp, _file_mode())
     try:
         with os.fdopen(fd, "wb") as f:
             f.write(data)
@@ -57,6 +65,7 @@ def atomic_torch_save(path: Path, obj: Any) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     os.close(fd)
+    os.chmod(tmp, _file_mode())
     try:
         torch.save(obj, tmp)
         os.replace(tmp, path)

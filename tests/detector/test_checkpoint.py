@@ -70,3 +70,19 @@ def test_class_list_mismatch_with_the_data_is_an_error(toy_data: Path, tmp_path:
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1
     assert "category mismatch" in err[0] and "1:clamp_on_rail" in err[0] and "3:clamp_on_rail" in err[0]
+
+
+def test_atomic_writes_leave_no_temporary_and_normal_permissions(tmp_path: Path) -> None:
+    import os
+
+    from detector.checkpoint import atomic_torch_save, atomic_write_text
+
+    atomic_write_text(tmp_path / "a.txt", "one")
+    atomic_write_text(tmp_path / "a.txt", "two")
+    atomic_torch_save(tmp_path / "b.pt", {"x": torch.ones(2)})
+    assert (tmp_path / "a.txt").read_text() == "two"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.txt", "b.pt"]
+    umask = os.umask(0)
+    os.umask(umask)
+    for name in ("a.txt", "b.pt"):
+        assert (tmp_path / name).stat().st_mode & 0o777 == 0o666 & ~umask
