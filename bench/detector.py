@@ -3,7 +3,7 @@
 1. model: parameters and FLOPs at 640x480, batch 1 (torch's FlopCounterMode: 2 FLOPs per multiply-add);
 2. CPU inference latency at batch 1, 640x480 (median of ``--runs`` after warm-up): the network in
    PyTorch (BN fused, channels-last), the exported ONNX graph in onnxruntime, and the whole
-   ``Detector.detect`` call (letterbox + network + NMS) on a 640x480 image;
+   ``Detector.detect`` call (letterbox + network + NMS) on a 640x480 image with either backend;
 3. training throughput in images/s: optimiser steps (forward, loss with assignment, backward,
    AdamW, EMA) at the default 640x480 and batch, fed by the real data pipeline (mosaic and
    colour augmentation, ``--workers`` loader processes), on ``--train-data`` (default
@@ -30,7 +30,6 @@ import tempfile
 import time
 from pathlib import Path
 
-os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import numpy as np  # noqa: E402
@@ -109,10 +108,13 @@ def bench_latency(net: YoloNet, cats: tuple[Category, ...], runs: int, threads: 
         f"ONNX Runtime {ort.__version__} {med:6.1f} ms median ({p90:.1f} ms p90), {threads} threads "
         f"(export parity: {report['max_abs_diff_boxes']:.1e} boxes, {report['max_abs_diff_scores']:.1e} scores)"
     )
-    det = Detector(_clone(net, state), cats, (W, H), PostprocessConfig())
     image, _ = draw_scene(np.random.default_rng(0), W, H, (3, 6))
-    med, p90 = median_ms(lambda: det.detect(image), runs)
-    print(f"Detector.detect (PyTorch, letterbox + NMS) {med:6.1f} ms median ({p90:.1f} ms p90)")
+    for name, det in (
+        ("PyTorch", Detector(_clone(net, state), cats, (W, H), PostprocessConfig())),
+        ("ONNX Runtime", Detector.load(tmp / "bench.onnx")),
+    ):
+        med, p90 = median_ms(lambda d=det: d.detect(image), runs)
+        print(f"Detector.detect, {name:<12} {med:6.1f} ms median ({p90:.1f} ms p90), letterbox + network + NMS")
 
 
 def _clone(net: YoloNet, state: dict[str, torch.Tensor]) -> YoloNet:

@@ -63,7 +63,7 @@ __all__ = ["DEFAULT_WEIGHTS", "Detector", "DetectorError"]
 
 
 def __getattr__(name: str) -> Any:
-    # torch is imported on first use, so that ``python -m detector`` can set OpenMP's environment first
+    # torch is imported on first use: ``import detector`` and the CLI's argument checks stay fast
     if name in ("Detector", "DEFAULT_WEIGHTS"):
         from detector import inference
 

@@ -28,11 +28,7 @@ import sys
 from pathlib import Path
 from typing import Any, NoReturn
 
-# A shared or busy 2-core machine: idle OpenMP threads sleep instead of spinning,
-# otherwise loader workers and other processes stall every parallel region.
-os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
-
-from detector.config import (  # noqa: E402
+from detector.config import (
     SECTIONS,
     DetectorError,
     parse_imgsz,

@@ -1,6 +1,6 @@
 """Inference: post-processing (score threshold + NMS) and the ``Detector`` API for later stages.
 
-    >>> det = Detector.load("assets/detector/best.pt")          # once
+    >>> det = Detector.load("assets/detector/best.pt")          # once (or an exported model.onnx)
     >>> for bbox_xyxy, score, category_id in det.detect(image_rgb):
     ...     ...
 
@@ -12,6 +12,7 @@ back.  Greyscale, RGBA, uint16 and float [0, 1] images are converted to RGB uint
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import Any
 
@@ -23,8 +24,8 @@ from torchvision.ops import batched_nms
 
 from detector import augment
 from detector.boxes import boxes_to_source
-from detector.checkpoint import categories_of, load_checkpoint, net_from_checkpoint, post_of
-from detector.config import DetectorError, PostprocessConfig
+from detector.checkpoint import FORMAT, categories_of, load_checkpoint, net_from_checkpoint, post_of
+from detector.config import DetectorError, PostprocessConfig, config_from_dict
 from detector.data import Category, check_image
 from detector.model import YoloNet, fuse_batchnorm
 
@@ -81,12 +82,44 @@ def postprocess(
     return out
 
 
+class OnnxNet:
+    """An exported graph (``detector.export``) run by onnxruntime on the CPU, decoding like ``YoloNet``."""
+
+    def __init__(self, path: str | Path, threads: int = 0) -> None:
+        import onnxruntime as ort
+
+        so = ort.SessionOptions()
+        if threads > 0:
+            so.intra_op_num_threads, so.inter_op_num_threads = threads, 1
+        try:
+            self.session = ort.InferenceSession(str(path), so, providers=["CPUExecutionProvider"])
+        except Exception as exc:  # onnxruntime raises its own exception types for unreadable models
+            raise DetectorError(f"{path} is not a readable ONNX model ({type(exc).__name__})") from None
+        meta = self.session.get_modelmeta().custom_metadata_map
+        if meta.get("format") != FORMAT or not {"categories", "imgsz", "post"} <= set(meta):
+            raise DetectorError(f"{path} is not an ONNX model exported by python -m detector export")
+        self.categories = tuple(Category(int(c["id"]), str(c["name"])) for c in json.loads(meta["categories"]))
+        w, h = json.loads(meta["imgsz"])
+        self.imgsz = (int(w), int(h))
+        self.post = config_from_dict(PostprocessConfig, json.loads(meta["post"]))
+        self.scale = torch.tensor([w, h, w, h], dtype=torch.float32)
+
+    def __call__(self, images: Tensor) -> tuple[Tensor, Tensor]:
+        """Boxes xyxy input pixels (B, N, 4) and class probabilities (B, N, C) for float images (B, 3, H, W)."""
+        boxes, scores = self.session.run(None, {"images": images.cpu().contiguous().numpy()})
+        return torch.from_numpy(boxes) * self.scale, torch.from_numpy(scores)
+
+
 class Detector:
-    """A trained network with its class list, input size and thresholds; see the module docstring."""
+    """A trained network with its class list, input size and thresholds; see the module docstring.
+
+    The network is a ``YoloNet`` (PyTorch, CPU or CUDA) or an ``OnnxNet``
+    (onnxruntime, CPU; the faster one on a small CPU).
+    """
 
     def __init__(
         self,
-        net: YoloNet,
+        net: YoloNet | OnnxNet,
         categories: tuple[Category, ...],
         imgsz: tuple[int, int],
         post: PostprocessConfig,
@@ -94,24 +127,43 @@ class Detector:
         source: str = "",
     ) -> None:
         self.device = torch.device(device)
-        self.net: YoloNet = fuse_batchnorm(net.eval()).to(self.device).to(memory_format=torch.channels_last)
         self.categories = categories
         self.category_ids = torch.tensor([c.id for c in categories])
         self.imgsz = imgsz
         self.post = post
         self.source = source
-        self.points, self.stride = net.anchors(imgsz[1], imgsz[0], self.device)
+        self.net: YoloNet | OnnxNet
+        if isinstance(net, YoloNet):
+            self.net = fuse_batchnorm(net.eval()).to(self.device).to(memory_format=torch.channels_last)
+            self.points, self.stride = net.anchors(imgsz[1], imgsz[0], self.device)
+        else:
+            self.net = net
+            self.device = torch.device("cpu")
 
     @classmethod
     def load(cls, weights: str | Path = DEFAULT_WEIGHTS, device: str | None = None) -> Detector:
-        """Load a checkpoint (checked: format, architecture, class list); CUDA if present unless ``device``."""
+        """Load a checkpoint or an exported ``.onnx`` (checked: format, architecture, class list).
+
+        Checkpoints run on CUDA when present unless ``device`` says otherwise; ONNX models on the CPU.
+        """
         if device is not None and device.startswith("cuda") and not torch.cuda.is_available():
             raise DetectorError(f"device {device!r}: CUDA is not available on this machine")
+        if Path(weights).suffix.lower() == ".onnx":
+            if not Path(weights).is_file():
+                raise DetectorError(f"ONNX model {weights} does not exist")
+            onnx_net = OnnxNet(weights)
+            return cls(onnx_net, onnx_net.categories, onnx_net.imgsz, onnx_net.post, "cpu", str(weights))
         ckpt = load_checkpoint(weights)
         net = net_from_checkpoint(ckpt, str(weights))
         dev = device or ("cuda" if torch.cuda.is_available() else "cpu")
         w, h = (int(v) for v in ckpt["imgsz"])
         return cls(net, categories_of(ckpt), (w, h), post_of(ckpt), dev, str(weights))
+
+    def forward(self, x: Tensor) -> tuple[Tensor, Tensor]:
+        """Decoded boxes xyxy input pixels (B, N, 4) and scores (B, N, C) for float images (B, 3, H, W) in [0, 1]."""
+        if isinstance(self.net, YoloNet):
+            return self.net.decode(self.net(x), self.points, self.stride)
+        return self.net(x)
 
     @torch.inference_mode()
     def predict_input(
@@ -119,7 +171,7 @@ class Detector:
     ) -> list[tuple[Tensor, Tensor, Tensor]]:
         """Detections (boxes xyxy input pixels, scores, class indices) for a letterboxed uint8 batch (B, 3, H, W)."""
         x = images.to(self.device).float().div_(255.0).contiguous(memory_format=torch.channels_last)
-        boxes, scores = self.net.decode(self.net(x), self.points, self.stride)
+        boxes, scores = self.forward(x)
         p = self.post
         dets = postprocess(
             boxes, scores, conf, p.iou if iou is None else iou, p.max_det, p.pre_nms, multi_label, agnostic

@@ -47,3 +47,25 @@ def test_onnx_matches_pytorch_and_carries_the_class_list(tmp_path: Path) -> None
 @pytest.mark.slow
 def test_trained_weights_export_within_tolerance_at_640x480(overfit_run: dict, tmp_path: Path) -> None:
     check_parity(overfit_run["run"] / "best.pt", tmp_path / "m.onnx", (640, 480))
+
+
+@pytest.mark.slow
+def test_detector_api_gives_the_same_detections_from_onnx(overfit_run: dict, tmp_path: Path) -> None:
+    from detector.__main__ import main
+    from detector.data import read_image
+    from detector.inference import Detector
+
+    weights = overfit_run["run"] / "best.pt"
+    assert main(["export", "--weights", str(weights), "--out", str(tmp_path / "m.onnx")]) == 0
+    pt, ox = Detector.load(weights, "cpu"), Detector.load(tmp_path / "m.onnx")
+    assert ox.categories == pt.categories and ox.imgsz == pt.imgsz and ox.post == pt.post
+    for path in sorted((overfit_run["data"] / "images" / "train").glob("*.png"))[:3]:
+        image = read_image(path)
+        a, b = pt.detect(image), ox.detect(image)
+        assert len(a) == len(b) > 0
+        for (box_a, score_a, id_a), (box_b, score_b, id_b) in zip(a, b):
+            np.testing.assert_allclose(box_a, box_b, atol=1e-3)
+            assert abs(score_a - score_b) < 1e-4 and id_a == id_b
+    with pytest.raises(DetectorError, match="not a readable ONNX"):
+        (tmp_path / "bad.onnx").write_bytes(b"nonsense")
+        Detector.load(tmp_path / "bad.onnx")
