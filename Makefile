@@ -13,7 +13,7 @@ VIEWS   ?= 10
 SEED    ?= 0
 WORKERS ?= 2
 
-.PHONY: setup test lint typecheck unit dataset train-detector demo bench clean-venv
+.PHONY: setup test lint typecheck unit dataset preview train-detector demo bench
 
 setup: $(STAMP)
 
@@ -36,13 +36,19 @@ lint: setup
 typecheck: setup
 	.venv/bin/mypy geometry datagen detector calibration pose learning demo
 
+# one BLAS thread per process: the suite's numpy work is small, and threaded
+# OpenBLAS on 2 shared cores slows GMM fits many times over
 unit: setup
-	$(PY) -m pytest -q
+	OPENBLAS_NUM_THREADS=1 $(PY) -m pytest -q
 
 test: lint typecheck unit
 
 dataset: setup
 	$(PY) -m datagen --out $(DATA) --scenes $(SCENES) --views $(VIEWS) --seed $(SEED) --workers $(WORKERS)
+
+preview: setup
+	$(PY) -m datagen --out data/preview --scenes 4 --views 4 --seed $(SEED) --workers $(WORKERS)
+	$(PY) -m datagen show data/preview --out data/preview/preview.png
 
 train-detector: setup
 	$(PY) -m detector train --data $(DATA) --out runs/detector
