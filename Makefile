@@ -12,8 +12,10 @@ SCENES  ?= 200
 VIEWS   ?= 10
 SEED    ?= 0
 WORKERS ?= 2
+EPOCHS  ?= 30
+HELDOUT ?= data/clamps-heldout
 
-.PHONY: setup test lint typecheck unit dataset preview train-detector demo bench
+.PHONY: setup test lint typecheck unit dataset heldout preview train-detector demo bench
 
 setup: $(STAMP)
 
@@ -50,8 +52,16 @@ preview: setup
 	$(PY) -m datagen --out data/preview --scenes 4 --views 4 --seed $(SEED) --workers $(WORKERS)
 	$(PY) -m datagen show data/preview --out data/preview/preview.png
 
-train-detector: setup
-	$(PY) -m detector train --data $(DATA) --out runs/detector
+# a test split of other scenes (another seed) for the benchmarks
+heldout: setup
+	$(PY) -m datagen --out $(HELDOUT) --scenes 40 --views 10 --seed 1 --splits 0,0,1 --workers $(WORKERS)
+
+# trains the shipped detector (assets/detector) on the default dataset; continues a killed run
+train-detector: dataset
+	$(PY) -m detector train --data $(DATA) --out runs/detector --epochs $(EPOCHS) \
+		$$(test -f runs/detector/last.pt && echo --resume)
+	mkdir -p assets/detector
+	cp runs/detector/best.pt runs/detector/metrics.csv runs/detector/args.json runs/detector/curves.png assets/detector/
 
 demo: setup
 	$(PY) -m demo
