@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import cv2
 import numpy as np
 from pycocotools import mask as mask_utils
 
-from datagen.io import read_rgb, write_png_atomic
+from datagen.io import read_rgb, read_split, write_png_atomic
 
 COLORS = {1: (255, 140, 0), 2: (0, 200, 255)}
 """Drawing colour (RGB) per category id; others get white."""
@@ -36,14 +35,8 @@ def contact_sheet(
     data_dir: Path, split: str = "train", n: int = 16, columns: int = 4, scale: float = 0.5
 ) -> np.ndarray:
     """RGB uint8 sheet of the first ``n`` images of ``split`` with their labels drawn."""
-    ann_path = data_dir / "annotations" / f"{split}.json"
-    if not ann_path.exists():
-        raise FileNotFoundError(f"no split {split!r} in {data_dir} (missing {ann_path})")
-    coco = json.loads(ann_path.read_text())
+    coco, by_image = read_split(data_dir, split)
     names = {c["id"]: c["name"] for c in coco["categories"]}
-    by_image: dict[int, list[dict]] = {}
-    for a in coco["annotations"]:
-        by_image.setdefault(a["image_id"], []).append(a)
     tiles = []
     for im in coco["images"][:n]:
         tile = draw_annotations(read_rgb(data_dir / im["file_name"]), by_image.get(im["id"], []), names)

@@ -14,12 +14,11 @@ Open it with ``rerun FILE.rrd`` (the viewer ships with rerun-sdk).
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 
-from datagen.io import read_depth_png, read_rgb
+from datagen.io import read_depth_png, read_rgb, read_split
 from datagen.preview import COLORS
 from geometry.camera import depth_to_points
 from geometry.transforms import transform_points
@@ -29,14 +28,8 @@ def write_recording(data_dir: Path, out: Path, split: str = "train", n: int = 16
     """Write the recording of the first ``n`` images of ``split`` to ``out`` (.rrd) and return its path."""
     import rerun as rr
 
-    ann_path = data_dir / "annotations" / f"{split}.json"
-    if not ann_path.exists():
-        raise FileNotFoundError(f"no split {split!r} in {data_dir} (missing {ann_path})")
-    coco = json.loads(ann_path.read_text())
+    coco, by_image = read_split(data_dir, split)
     names = {c["id"]: c["name"] for c in coco["categories"]}
-    by_image: dict[int, list[dict]] = {}
-    for a in coco["annotations"]:
-        by_image.setdefault(a["image_id"], []).append(a)
 
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(f".tmp-{out.name}")
