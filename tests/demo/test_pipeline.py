@@ -1,0 +1,45 @@
+"""The whole demo, small: calibrate, teach, detect, pick and place, with the shipped detector."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from demo.__main__ import main
+from demo.pipeline import DemoConfig, run
+from demo.report import format_report
+
+
+@pytest.mark.slow
+def test_a_small_demo_clears_the_table(tmp_path: Path) -> None:
+    cfg = DemoConfig(seed=4, min_clamps=2, max_clamps=3, calibration_poses=8, max_attempts=5)
+    report = run(cfg, tmp_path / "run", progress=False)
+    # the camera was calibrated from the chessboard views, not copied from the simulator
+    assert 0 < report.calibration["translation_mm"] < 5.0
+    assert report.calibration["rotation_deg"] < 0.5
+    assert report.attempts, "the detector found no clamp"
+    for a in report.attempts:
+        if not a.outcome.startswith("unreachable"):
+            assert a.position_error_mm < 10.0
+    assert report.placed >= report.clamps - 1
+    saved = json.loads((tmp_path / "run" / "report.json").read_text())
+    assert saved["placed"] == report.placed
+    assert (tmp_path / "run" / "demo.png").stat().st_size > 0
+    assert (tmp_path / "run" / "demo.rrd").stat().st_size > 0
+    assert (tmp_path / "run" / "skills" / "pick.npz").exists()
+    assert f"placed {report.placed} of {report.clamps}" in format_report(report)
+
+
+@pytest.mark.parametrize(("args", "message"), [(["--clamps", "3-1"], "--clamps must"), (["--clamps", "x"], "MIN-MAX")])
+def test_bad_arguments_are_one_line_errors(capsys: pytest.CaptureFixture[str], args: list[str], message: str) -> None:
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip()
+    assert message in err and len(err.splitlines()) == 1
+
+
+def test_missing_weights_are_refused(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    assert main(["--weights", str(tmp_path / "none.pt"), "--out", str(tmp_path / "o")]) == 2
+    assert "does not exist" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
