@@ -38,6 +38,8 @@ from demo.skills import Skills, teach
 from demo.world import World
 from geometry.transforms import wrap_angle, yaw_of
 
+FALSE_DETECTION_M = 0.03
+"""An estimate farther than this from every clamp is reported as a false detection (m)."""
 CATEGORY_NAME: dict[int, str] = {c["id"]: c["name"] for c in CATEGORIES}
 
 
@@ -60,12 +62,12 @@ class DemoConfig:
 class Attempt:
     """What happened in one pick-and-place attempt (plain data for the report)."""
 
-    target: str  # nearest true clamp to the estimate (for the report only)
+    target: str  # nearest true clamp to the estimate (for the report only); "none" for a false detection
     category: str  # detected class
     score: float
     position_error_mm: float  # estimate vs truth
     yaw_error_deg: float
-    outcome: str  # placed | dropped | missed | unreachable: ...
+    outcome: str  # placed | placed <other clamp> | dropped | missed | unreachable: ...
     seconds: float  # simulated time of the attempt
 
 
@@ -195,6 +197,8 @@ def run(cfg: DemoConfig, out: Path, progress: bool = True) -> Report:
         # nearest to the robot first: its arm then never reaches over an unpicked clamp
         target = min(poses, key=lambda p: float(np.hypot(*p.T_base_object[:2, 3])))
         name, T_true = nearest_clamp(world, target.T_base_object[:3, 3])
+        false_detection = float(np.linalg.norm(target.T_base_object[:3, 3] - T_true[:3, 3])) > FALSE_DETECTION_M
+        in_bin_before = {n for n in world.clamp_names() if world.in_bin(n)}
         t0 = world.time
         try:
             outcome = pick_and_place(world, skills, target, T_base_bin, frame["plans"])
@@ -202,10 +206,11 @@ def run(cfg: DemoConfig, out: Path, progress: bool = True) -> Report:
             outcome = f"unreachable: {exc}"
             given_up.append(target.T_base_object[:3, 3])
         if outcome == "released":
-            outcome = "placed" if world.in_bin(name) else "dropped"
+            new = sorted(n for n in world.clamp_names() if world.in_bin(n) and n not in in_bin_before)
+            outcome = "placed" if new == [name] else f"placed {', '.join(new)}" if new else "dropped"
         report.attempts.append(
             Attempt(
-                target=name,
+                target="none" if false_detection else name,
                 category=CATEGORY_NAME.get(target.category_id, str(target.category_id)),
                 score=round(float(target.score), 3),
                 position_error_mm=round(float(np.linalg.norm(target.T_base_object[:3, 3] - T_true[:3, 3])) * 1000, 2),
