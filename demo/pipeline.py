@@ -180,6 +180,7 @@ def run(cfg: DemoConfig, out: Path, progress: bool = True) -> Report:
             "depth": capture.depth,
             "K": calib.K,
             "T_base_camera": calib.T_base_camera,
+            "poses": poses,
             "estimated": [p.T_base_object for p in poses],
             "truth": {n: world.pose_of(n) for n in world.clamp_names() if not world.in_bin(n)},
             "plans": {},
@@ -234,6 +235,6 @@ def run(cfg: DemoConfig, out: Path, progress: bool = True) -> Report:
     from demo.report import write_picture, write_recording
 
     write_json_atomic(out / "report.json", report.to_dict(), indent=2)
-    write_picture(out / "demo.png", frames[0]["rgb"], world.capture().rgb)
+    write_picture(out / "demo.png", frames[0], world.capture().rgb)
     write_recording(out / "demo.rrd", frames, world.trace)
     return report

@@ -34,17 +34,23 @@ def format_report(report: Report) -> str:
     return "\n".join(lines)
 
 
-def side_by_side(before: np.ndarray, after: np.ndarray) -> np.ndarray:
-    """Two RGB images next to each other, labelled 'before' and 'after'."""
-    out = np.hstack([before, after]).copy()
-    for x, text in ((8, "before"), (before.shape[1] + 8, "after")):
-        cv2.putText(out, text, (x, 22), cv2.FONT_HERSHEY_SIMPLEX, 0.7, (255, 255, 255), 2, cv2.LINE_AA)
+def stacked(before: np.ndarray, after: np.ndarray) -> np.ndarray:
+    """Two RGB images of the same width, one above the other, labelled 'before' and 'after'."""
+    out = np.vstack([before, after]).copy()
+    for y, text in ((22, "before: detections and estimated clamp frames"), (before.shape[0] + 22, "after")):
+        cv2.putText(out, text, (8, y), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (255, 255, 255), 2, cv2.LINE_AA)
     return out
 
 
-def write_picture(path: Path, before: np.ndarray, after: np.ndarray) -> Path:
-    """Write the before/after picture (PNG)."""
-    write_png_atomic(path, side_by_side(before, after))
+def write_picture(path: Path, first: dict[str, Any], after: np.ndarray) -> Path:
+    """Write the before/after PNG: the first capture with its detections and estimated frames drawn, then
+    the table at the end."""
+    from pose.pictures import draw_overlay
+    from pose.records import Detection
+
+    dets = [Detection(p.bbox_xyxy, p.score, p.category_id) for p in first["poses"]]
+    before = draw_overlay(first["rgb"], first["K"], first["T_base_camera"], dets, first["poses"])
+    write_png_atomic(path, stacked(before, after))
     return path
 
 
