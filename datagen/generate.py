@@ -24,7 +24,7 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from importlib import metadata
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 from tqdm import tqdm
@@ -33,6 +33,7 @@ from datagen.config import SPLIT_NAMES, GenConfig
 from datagen.depth_noise import apply_depth_noise
 from datagen.io import encode_png, remove_stale_temporaries, write_bytes_atomic, write_json_atomic
 from datagen.labels import view_annotations
+from datagen.render_sapien import Frame
 from datagen.scene import CATEGORIES, SceneSpec, sample_scene
 
 FORMAT_VERSION = 1
@@ -81,14 +82,13 @@ class SceneResult:
     seconds: dict[str, float] = field(default_factory=dict)
 
 
-class Renderer:
-    """What a renderer must offer: ``render(spec) -> list[Frame]``."""
+class Renderer(Protocol):
+    """What a renderer offers: one call from a scene description to its frames."""
 
-    def render(self, spec: SceneSpec) -> list[Any]:  # pragma: no cover - protocol
-        raise NotImplementedError
+    def render(self, spec: SceneSpec) -> list[Frame]: ...
 
 
-def make_renderer(cfg: GenConfig) -> Any:
+def make_renderer(cfg: GenConfig) -> Renderer:
     """The renderer named by ``cfg.renderer`` for this process."""
     if cfg.renderer == "sapien":
         from datagen.render_sapien import SapienRenderer
@@ -101,7 +101,7 @@ def make_renderer(cfg: GenConfig) -> Any:
     raise DatasetError(f"unknown renderer {cfg.renderer!r}; expected sapien or pyrender")
 
 
-def render_scene(cfg: GenConfig, scene_id: int, split: str, renderer: Any) -> tuple[SceneResult, dict[str, bytes]]:
+def render_scene(cfg: GenConfig, scene_id: int, split: str, renderer: Renderer) -> tuple[SceneResult, dict[str, bytes]]:
     """Sample, render and label one scene; returns its shard and its encoded files (path -> PNG bytes).
 
     Nothing is written here, so a remote worker can send the result back to the driver.
@@ -158,7 +158,7 @@ def write_scene(out: Path, res: SceneResult, files: dict[str, bytes]) -> None:
     write_json_atomic(out / PARTS / f"{res.scene_id:06d}.json", res.__dict__)
 
 
-def build_scene(cfg: GenConfig, scene_id: int, split: str, out: Path, renderer: Any) -> SceneResult:
+def build_scene(cfg: GenConfig, scene_id: int, split: str, out: Path, renderer: Renderer) -> SceneResult:
     """Render one scene and write it (the local workers' unit of work)."""
     res, files = render_scene(cfg, scene_id, split, renderer)
     write_scene(out, res, files)
