@@ -244,9 +244,9 @@ def prepare_output(cfg: GenConfig, out: Path, overwrite: bool) -> bool:
         except (OSError, json.JSONDecodeError) as exc:
             raise DatasetError(f"{meta_path} is unreadable ({exc}); use --overwrite to start again") from exc
         same = meta.get("config_digest") == config_digest(cfg)
-        if same and not overwrite:
-            return meta.get("status") == "complete"
-        if not overwrite:
+        if same and not overwrite and meta.get("status") == "complete":
+            return True
+        if not same and not overwrite:
             raise DatasetError(
                 f"{out} holds a dataset made with other arguments (config {meta.get('config_digest')}, "
                 f"now {config_digest(cfg)}); choose another --out or pass --overwrite"

@@ -51,6 +51,7 @@ class DemoConfig:
     min_clamps: int = 5  # clamps on the table, at least
     max_clamps: int = 7  # ... at most
     reach: float = 0.75  # scenes are drawn until every clamp lies within this distance of the robot base, m
+    bin_reach: float = 0.78  # ... and the bin's centre within this one (the Panda reaches the drop pose up to 0.80 m)
     calibration_poses: int = 12  # chessboard poses for the hand-eye calibration
     depth_noise: str = "kinect"  # depth-sensor model of the workstation camera
     min_score: float = 0.5  # detections below this score are ignored
@@ -88,15 +89,20 @@ class Report:
 
 
 def demo_scene(cfg: DemoConfig, view: ViewConfig) -> SceneSpec:
-    """The first scene of ``cfg.seed`` (by scene id) with a bin whose clamps all lie within reach."""
+    """The first scene of ``cfg.seed`` (by scene id) with a bin, where the bin and all clamps lie within reach."""
     scene_cfg = SceneConfig(min_clamps=cfg.min_clamps, max_clamps=cfg.max_clamps, p_bin=1.0)
     for scene_id in range(1000):
         spec = sample_scene(cfg.seed, scene_id, 1, scene_cfg, view)
         clamps = [o for o in spec.objects if o.shape == "clamp"]
+        bins = [o for o in spec.objects if o.shape == "bin"]
         near = all(np.hypot(*o.T_world_object[:2, 3]) < cfg.reach for o in clamps)
-        if near and any(o.shape == "bin" for o in spec.objects) and len(clamps) >= cfg.min_clamps:
+        bin_near = bool(bins) and np.hypot(*bins[0].T_world_object[:2, 3]) < cfg.bin_reach
+        if near and bin_near and len(clamps) >= cfg.min_clamps:
             return spec
-    raise RuntimeError(f"no scene of seed {cfg.seed} has {cfg.min_clamps}+ clamps within {cfg.reach} m")
+    raise RuntimeError(
+        f"no scene of seed {cfg.seed} has {cfg.min_clamps}+ clamps within {cfg.reach} m"
+        f" and a bin within {cfg.bin_reach} m"
+    )
 
 
 def move_along(world: World, positions: np.ndarray, quaternions: np.ndarray, nominal: float) -> None:

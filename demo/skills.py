@@ -20,8 +20,13 @@ class Skills:
 
 
 LENGTH_SCALE = 0.25
-"""KMP length scale (phase units) of both skills: long enough that the start via point (wherever the
+"""KMP length scale (phase units) of the pick skill: long enough that the start via point (wherever the
 hand is) blends smoothly into the learned motion, as the thesis found necessary (section 3.2.3)."""
+PLACE_LENGTH_SCALE = 0.5
+"""KMP length scale (phase units) of the place skill.  Its demonstrations start anywhere on the table
+while the skill frame is the bin's, so the start via point must carry further into the motion: at 0.25 a
+path from a clamp near the robot's base cut low past the base, out of the Panda's reach (54 of 72
+clamp/bin pairs reachable, against 69 of 72 at 0.5; the other three are out of reach at any scale)."""
 
 
 def teach(out: Path, teacher: TeacherConfig | None = None, ik: object | None = None) -> Skills:
@@ -33,7 +38,7 @@ def teach(out: Path, teacher: TeacherConfig | None = None, ik: object | None = N
         (out / "demos" / name).mkdir(parents=True, exist_ok=True)
         write_demonstrations(out / "demos" / name, demos, overwrite=True)
     pick = fit_skill(pick_demos, SkillConfig(frame="approach", length_scale=LENGTH_SCALE))
-    place = fit_skill(place_demos, SkillConfig(frame="bin", length_scale=LENGTH_SCALE))
+    place = fit_skill(place_demos, SkillConfig(frame="bin", length_scale=PLACE_LENGTH_SCALE))
     save_skill(out / "pick.npz", pick, overwrite=True)
     save_skill(out / "place.npz", place, overwrite=True)
     return Skills(pick, place)

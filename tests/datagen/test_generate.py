@@ -18,7 +18,7 @@ from pycocotools.coco import COCO
 
 from datagen.assets import mesh_for
 from datagen.config import SPLIT_NAMES
-from datagen.generate import generate, split_of_scenes
+from datagen.generate import config_digest, generate, prepare_output, split_of_scenes
 from datagen.io import read_depth_png
 from geometry.camera import depth_to_points
 from geometry.transforms import invert_transform, transform_points
@@ -100,6 +100,18 @@ def test_split_assignment_is_seeded_and_covers_every_scene() -> None:
     splits = split_of_scenes(SMALL)
     assert splits == split_of_scenes(SMALL)
     assert sorted(splits) == sorted(["train", "train", "val", "test"])
+
+
+def test_resuming_removes_what_a_killed_write_left_behind(tmp_path: Path) -> None:
+    # a run killed while writing a shard leaves its temporary file in .parts; resuming must clear it
+    out = tmp_path / "ds"
+    (out / ".parts").mkdir(parents=True)
+    (out / "dataset.json").write_text(json.dumps({"config_digest": config_digest(SMALL), "status": "in_progress"}))
+    stale = out / ".parts" / ".tmp-000000.json.abc123.json"
+    stale.write_text("{")
+    assert prepare_output(SMALL, out, overwrite=False) is False
+    assert not stale.exists()
+    assert (out / "dataset.json").exists()
 
 
 def test_same_arguments_give_identical_labels_and_images(small_dataset: Path, tmp_path: Path) -> None:

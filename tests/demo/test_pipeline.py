@@ -5,10 +5,12 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
+from datagen.config import ViewConfig
 from demo.__main__ import main
-from demo.pipeline import DemoConfig, run
+from demo.pipeline import DemoConfig, demo_scene, run
 from demo.report import format_report
 
 
@@ -30,6 +32,15 @@ def test_a_small_demo_clears_the_table(tmp_path: Path) -> None:
     assert (tmp_path / "run" / "demo.rrd").stat().st_size > 0
     assert (tmp_path / "run" / "skills" / "pick.npz").exists()
     assert f"placed {report.placed} of {report.clamps}" in format_report(report)
+
+
+def test_the_demo_scene_keeps_the_bin_and_every_clamp_within_reach() -> None:
+    # seed 4's first scene has its bin 0.86 m out, beyond the 0.80 m where the Panda reaches the drop pose
+    cfg = DemoConfig(seed=4, min_clamps=2, max_clamps=3)
+    spec = demo_scene(cfg, ViewConfig())
+    radius = {o.name: float(np.hypot(*o.T_world_object[:2, 3])) for o in spec.objects if o.shape in ("bin", "clamp")}
+    assert radius.pop("bin") < cfg.bin_reach
+    assert len(radius) >= cfg.min_clamps and max(radius.values()) < cfg.reach
 
 
 @pytest.mark.parametrize(("args", "message"), [(["--clamps", "3-1"], "--clamps must"), (["--clamps", "x"], "MIN-MAX")])
