@@ -98,17 +98,23 @@ class MaterialCache:
         return mat
 
 
+def render_body(obj: ObjectSpec, materials: MaterialCache) -> Any:
+    """The object's textured mesh as a SAPIEN render component (no pose, no physics)."""
+    import sapien
+
+    v, f, n, uv = assets.render_arrays(obj.shape, obj.size, obj.material.uv_scale)
+    body = sapien.render.RenderBodyComponent()
+    body.attach(sapien.render.RenderShapeTriangleMesh(v, f, n, uv, materials.material(obj.material)))
+    return body
+
+
 def add_object(scene: Any, obj: ObjectSpec, materials: MaterialCache) -> Any:
     """Add an object as a kinematic render-only entity and return the entity."""
     import sapien
 
-    v, f, n, uv = assets.render_arrays(obj.shape, obj.size, obj.material.uv_scale)
-    shape = sapien.render.RenderShapeTriangleMesh(v, f, n, uv, materials.material(obj.material))
-    body = sapien.render.RenderBodyComponent()
-    body.attach(shape)
     entity = sapien.Entity()
     entity.set_name(obj.name)
-    entity.add_component(body)
+    entity.add_component(render_body(obj, materials))
     entity.set_pose(sapien.Pose(np.asarray(obj.T_world_object, np.float64)))
     scene.add_entity(entity)
     return entity

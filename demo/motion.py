@@ -6,6 +6,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from geometry.quaternions import quaternion_from_matrix
 from geometry.transforms import transform_from_pose
 
 IK = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, bool]]
@@ -54,8 +55,6 @@ def segment_times(
 
 def straight_line(T_a: np.ndarray, T_b: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
     """Positions (n, 3) and quaternions (n, 4) along a straight segment with fixed orientation of ``T_b``."""
-    from geometry.quaternions import quaternion_from_matrix
-
     s = np.linspace(0.0, 1.0, n)[:, None]
     positions = T_a[:3, 3] + s * (T_b[:3, 3] - T_a[:3, 3])
     return positions, np.repeat(quaternion_from_matrix(T_b[:3, :3])[None], n, axis=0)

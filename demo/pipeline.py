@@ -80,7 +80,6 @@ class Report:
     placed: int = 0
     attempts: list[Attempt] = field(default_factory=list)
     calibration: dict[str, float] = field(default_factory=dict)
-    detection: dict[str, float] = field(default_factory=dict)
     wall_seconds: float = 0.0
     sim_seconds: float = 0.0
 

@@ -9,9 +9,8 @@ import cv2
 import numpy as np
 
 from datagen.io import write_png_atomic
+from datagen.recording import log_camera_view, recording
 from demo.pipeline import Report
-from geometry.camera import depth_to_points
-from geometry.transforms import transform_points
 
 
 def format_report(report: Report) -> str:
@@ -59,44 +58,26 @@ def write_recording(path: Path, frames: list[dict[str, Any]], trace: list[tuple[
     planned paths; the executed TCP path on the ``sim_time`` timeline."""
     import rerun as rr
 
-    tmp = path.with_name(f".tmp-{path.name}")
-    rec = rr.RecordingStream("tidybot-demo")
-    rec.save(str(tmp))
-    rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-    for k, f in enumerate(frames):
-        rec.set_time("attempt", sequence=k)
-        T, K = f["T_base_camera"], f["K"]
-        rec.log("world/camera", rr.Transform3D(translation=T[:3, 3], mat3x3=T[:3, :3]))
-        h, w = f["rgb"].shape[:2]
-        rec.log(
-            "world/camera/image", rr.Pinhole(image_from_camera=K, resolution=[w, h], camera_xyz=rr.ViewCoordinates.RDF)
-        )
-        rec.log("world/camera/image", rr.Image(f["rgb"]))
-        pts, pix = depth_to_points(f["depth"], K)
-        keep = np.linspace(0, len(pts) - 1, min(len(pts), 40000)).astype(int)
-        rec.log(
-            "world/points",
-            rr.Points3D(transform_points(T, pts[keep]), colors=f["rgb"][pix[keep, 0], pix[keep, 1]], radii=0.0015),
-        )
-        rec.log("world/estimated", rr.Clear(recursive=True))
-        for i, Te in enumerate(f["estimated"]):
-            rec.log(
-                f"world/estimated/{i}",
-                rr.Transform3D(translation=Te[:3, 3], mat3x3=Te[:3, :3]),
-                rr.TransformAxes3D(0.04),
-            )
-        for name, Tt in f["truth"].items():
-            rec.log(
-                f"world/true/{name}",
-                rr.Transform3D(translation=Tt[:3, 3], mat3x3=Tt[:3, :3]),
-                rr.TransformAxes3D(0.025),
-            )
-        for name, positions in f.get("plans", {}).items():
-            rec.log(f"world/plan/{name}", rr.LineStrips3D([positions]))
-    for t, p in trace:
-        rec.set_time("sim_time", duration=float(t))
-        rec.log("world/tcp", rr.Points3D([p], radii=0.004))
-    rec.flush()
-    rec.disconnect()
-    tmp.replace(path)
+    with recording(path, "tidybot-demo") as rec:
+        for k, f in enumerate(frames):
+            rec.set_time("attempt", sequence=k)
+            log_camera_view(rec, f["rgb"], f["depth"], f["K"], f["T_base_camera"])
+            rec.log("world/estimated", rr.Clear(recursive=True))
+            for i, Te in enumerate(f["estimated"]):
+                rec.log(
+                    f"world/estimated/{i}",
+                    rr.Transform3D(translation=Te[:3, 3], mat3x3=Te[:3, :3]),
+                    rr.TransformAxes3D(0.04),
+                )
+            for name, Tt in f["truth"].items():
+                rec.log(
+                    f"world/true/{name}",
+                    rr.Transform3D(translation=Tt[:3, 3], mat3x3=Tt[:3, :3]),
+                    rr.TransformAxes3D(0.025),
+                )
+            for name, positions in f.get("plans", {}).items():
+                rec.log(f"world/plan/{name}", rr.LineStrips3D([positions]))
+        for t, p in trace:
+            rec.set_time("sim_time", duration=float(t))
+            rec.log("world/tcp", rr.Points3D([p], radii=0.004))
     return path

@@ -21,7 +21,7 @@ import numpy as np
 from datagen import assets, robot
 from datagen import workcell as wc
 from datagen.depth_noise import apply_depth_noise
-from datagen.render_sapien import MaterialCache, add_camera, read_depth, read_rgb
+from datagen.render_sapien import MaterialCache, add_camera, add_lighting, read_depth, read_rgb, render_body
 from datagen.scene import ObjectSpec, SceneSpec
 from datagen.vulkan import configure_vulkan
 from geometry.transforms import invert_transform, transform_points
@@ -59,10 +59,7 @@ class World:
         self.scene.set_timestep(TIMESTEP)
         self.material = sapien.physx.PhysxMaterial(FRICTION, FRICTION, 0.0)
         self.materials = MaterialCache()
-        self.scene.set_ambient_light(list(spec.lighting.ambient))
-        self.scene.add_directional_light(list(spec.lighting.sun_direction), list(spec.lighting.sun_color), shadow=True)
-        for pos, color in spec.lighting.points:
-            self.scene.add_point_light(list(pos), list(color), shadow=False)
+        add_lighting(self.scene, spec.lighting, shadows=True)
         self.bodies: dict[str, Any] = {}
         for obj in spec.objects:
             self.bodies[obj.name] = self._add(obj)
@@ -83,9 +80,6 @@ class World:
     def _add(self, obj: ObjectSpec) -> Any:
         import sapien
 
-        v, f, n, uv = assets.render_arrays(obj.shape, obj.size, obj.material.uv_scale)
-        render = sapien.render.RenderBodyComponent()
-        render.attach(sapien.render.RenderShapeTriangleMesh(v, f, n, uv, self.materials.material(obj.material)))
         dynamic = obj.shape not in ("table", "rail", "bin")
         body = sapien.physx.PhysxRigidDynamicComponent() if dynamic else sapien.physx.PhysxRigidStaticComponent()
         parts = assets.collision_parts(obj.shape, obj.size)
@@ -99,7 +93,7 @@ class World:
             body.attach(shape)
         entity = sapien.Entity()
         entity.set_name(obj.name)
-        entity.add_component(render)
+        entity.add_component(render_body(obj, self.materials))
         entity.add_component(body)
         entity.set_pose(sapien.Pose(np.asarray(obj.T_world_object, np.float64)))
         self.scene.add_entity(entity)
@@ -121,21 +115,27 @@ class World:
         """Names of every clamp in the scene."""
         return [o.name for o in self.spec.objects if o.shape == "clamp"]
 
-    def over_bin(self, p_world: np.ndarray, margin: float = 0.0) -> bool:
-        """True when a point (3,) lies above or in the bin's outer footprint grown by ``margin`` (m), at any height."""
+    def _in_bin_frame(self, p_world: np.ndarray) -> tuple[tuple[float, ...], np.ndarray] | None:
+        """The bin's size (sx, sy, sz, wall) and a point (3,) in the bin's current frame; None without a bin."""
         bin_spec = next((o for o in self.spec.objects if o.shape == "bin"), None)
         if bin_spec is None:
+            return None
+        return tuple(bin_spec.size), transform_points(invert_transform(self.pose_of("bin")), p_world)
+
+    def over_bin(self, p_world: np.ndarray, margin: float = 0.0) -> bool:
+        """True when a point (3,) lies above or in the bin's outer footprint grown by ``margin`` (m), at any height."""
+        found = self._in_bin_frame(p_world)
+        if found is None:
             return False
-        p = transform_points(invert_transform(self.pose_of("bin")), p_world)
-        return bool(abs(p[0]) < bin_spec.size[0] / 2 + margin and abs(p[1]) < bin_spec.size[1] / 2 + margin)
+        (sx, sy, _, _), p = found
+        return bool(abs(p[0]) < sx / 2 + margin and abs(p[1]) < sy / 2 + margin)
 
     def in_bin(self, name: str) -> bool:
         """True when the object's origin lies inside the bin's inner volume."""
-        bin_spec = next((o for o in self.spec.objects if o.shape == "bin"), None)
-        if bin_spec is None:
+        found = self._in_bin_frame(self.pose_of(name)[:3, 3])
+        if found is None:
             return False
-        p = transform_points(invert_transform(self.pose_of("bin")), self.pose_of(name)[:3, 3])
-        sx, sy, sz, wall = bin_spec.size
+        (sx, sy, sz, wall), p = found
         return bool(abs(p[0]) < sx / 2 - wall and abs(p[1]) < sy / 2 - wall and -0.005 < p[2] < sz)
 
     # -------------------------------------------------------------- acting
