@@ -45,11 +45,17 @@ def tiny_configs(**train: object) -> Configs:
 
 @pytest.fixture(scope="session")
 def overfit_run(tmp_path_factory: pytest.TempPathFactory) -> dict[str, object]:
-    """Train on 8 drawn 320x256 images until they are learnt (about a minute on one core)."""
+    """Train on 8 drawn 320x256 images until they are learnt (about 50 s on one core).
+
+    50 epochs, not fewer: the run is 100 iterations, all of them inside the warm-up, and at 30 epochs
+    the outcome was a coin toss of float rounding: AP50 0.85-1.0 over training seeds 0-8 and over CPU
+    code paths (``MKL_ENABLE_INSTRUCTIONS=AVX2``, ``ATEN_CPU_CAPABILITY=avx2|default``), which failed a
+    0.9 threshold on another machine.  At 50 epochs AP50 was 1.0 and AP 0.82-0.94 in all 14 such runs.
+    """
     root = tmp_path_factory.mktemp("overfit")
     data = write_toyset(root / "data", {"train": 8}, size=(320, 256), seed=3)
     configs = Configs(
-        train=TrainConfig(epochs=30, batch=4, imgsz=(320, 256), lr=0.01, workers=0, threads=1, val_every=10),
+        train=TrainConfig(epochs=50, batch=4, imgsz=(320, 256), lr=0.01, workers=0, threads=1, val_every=10),
         augment=NO_AUGMENT,
     )
     result = run_training(data, root / "run", configs, progress=False, val_split="train")

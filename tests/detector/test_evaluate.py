@@ -77,7 +77,15 @@ def test_eval_numbers_equal_a_direct_pycocotools_run(overfit_run: dict, tmp_path
         ev.summarize()
     for name, value in zip(STAT_NAMES, ev.stats):
         assert ours[name] == pytest.approx(float(value), abs=1e-12), name
-    assert ours["AP50"] > 0.9
+    # not a vacuous comparison: the overfit model finds clamps (its quality is test_overfit's business)
+    assert ours["AP50"] > 0.0
+    # the confusion matrix counts every ground truth in its class's row, and every detection the
+    # detector keeps at post.conf in its predicted class's column; both hold for any model, good or bad
     cm = np.array(ours["confusion"])
-    n_gt = len(gt.dataset["annotations"])
-    assert cm[:2].sum() == n_gt and np.trace(cm[:2, :2]) >= 0.9 * n_gt
+    cats = sorted(c["id"] for c in gt.dataset["categories"])
+    n_gt = [sum(a["category_id"] == c for a in gt.dataset["annotations"]) for c in cats]
+    assert cm[:2].sum(axis=1).tolist() == n_gt
+    conf = 0.25  # PostprocessConfig.conf; preds.json rounds scores to 5 decimals
+    for k, c in enumerate(cats):
+        kept = [p["score"] for p in preds if p["category_id"] == c]
+        assert sum(s >= conf + 1e-5 for s in kept) <= cm[:, k].sum() <= sum(s >= conf - 1e-5 for s in kept)
