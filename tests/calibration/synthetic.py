@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from geometry.camera import look_at
-from geometry.quaternions import exp, matrix_from_quaternion
+from geometry.quaternions import angle_between, exp, matrix_from_quaternion, quaternion_from_matrix
 from geometry.transforms import invert_transform, rotation_about_axis, transform_from
 
 TARGET = np.array([0.5, 0.3, 0.35])
@@ -17,6 +17,16 @@ T_GRIPPER_BOARD = transform_from(
     rotation_about_axis([0.0, 0.0, 1.0], np.radians(10.0)) @ np.diag([1.0, -1.0, -1.0]), [-0.12, 0.07, 0.045]
 )
 K = np.array([[579.4, 0.0, 319.5], [0.0, 579.4, 239.5], [0.0, 0.0, 1.0]])
+
+
+def rotation_angle_deg(R_a: np.ndarray, R_b: np.ndarray) -> float:
+    """Angle (deg) of the rotation between R_a and R_b (3, 3), accurate to about 1e-14 deg near 0.
+
+    ``rotation_error_deg`` takes the arccos of the trace, whose one rounding step is 1.2e-6 deg: whether an
+    exact solver reads 0 or 1.2-2.4e-6 deg is a toss of the last bit (PARK did in 14 % of 1e-15 input
+    perturbations), so a threshold near 1e-6 deg held on one CPU only.
+    """
+    return float(np.degrees(angle_between(quaternion_from_matrix(R_a), quaternion_from_matrix(R_b))))
 
 
 def random_rotation(rng: np.random.Generator, max_deg: float, axis: np.ndarray | None = None) -> np.ndarray:

@@ -21,12 +21,12 @@ from calibration.handeye import (
     virtual_points,
 )
 from geometry.transforms import invert_transform, rotation_about_axis, rotation_error_deg, transform_from
-from tests.calibration.synthetic import T_BASE_CAMERA, T_GRIPPER_BOARD, pose_pairs
+from tests.calibration.synthetic import T_BASE_CAMERA, T_GRIPPER_BOARD, pose_pairs, rotation_angle_deg
 
 
 def errors(T: np.ndarray) -> tuple[float, float]:
     """Rotation (deg) and translation (mm) error against the synthetic truth."""
-    return rotation_error_deg(T[:3, :3], T_BASE_CAMERA[:3, :3]), 1000.0 * float(
+    return rotation_angle_deg(T[:3, :3], T_BASE_CAMERA[:3, :3]), 1000.0 * float(
         np.linalg.norm(T[:3, 3] - T_BASE_CAMERA[:3, 3])
     )
 
@@ -35,14 +35,15 @@ def errors(T: np.ndarray) -> tuple[float, float]:
 def test_every_opencv_method_is_exact_on_noise_free_pairs(method: str) -> None:
     g, c = pose_pairs(np.random.default_rng(0), 12)
     rot, trans = errors(solve_opencv(g, c, method=method))
-    assert rot < 1e-5 and trans < 1e-6  # arccos resolves about 1e-6 deg
+    assert rot < 1e-8 and trans < 1e-6  # measured at most 4e-12 deg and 3e-11 mm over 80 seeded pair sets
 
 
 @pytest.mark.parametrize("method", ["RWHE_SHAH", "RWHE_LI"])
 def test_robot_world_methods_return_both_transforms(method: str) -> None:
     g, c = pose_pairs(np.random.default_rng(1), 12)
     X, Y = solve_robot_world(g, c, method=method)
-    assert max(errors(X)) < 1e-6
+    rot, trans = errors(X)
+    assert rot < 1e-8 and trans < 1e-6
     np.testing.assert_allclose(Y, T_GRIPPER_BOARD, atol=1e-8)
 
 
@@ -75,9 +76,10 @@ def test_trap_opencv_needs_inverted_robot_poses_for_eye_to_hand() -> None:
         list(g[:, :3, :3]), list(g[:, :3, 3:4]), list(c[:, :3, :3]), list(c[:, :3, 3:4]), method=cv2.CALIB_HAND_EYE_PARK
     )
     wrong = transform_from(np.asarray(R), np.asarray(t).ravel())
-    assert errors(wrong)[1] > 100.0
+    assert 1000.0 * np.linalg.norm(wrong[:3, 3] - T_BASE_CAMERA[:3, 3]) > 100.0  # its R need not be a rotation
     # the wrapper inverts them and is exact
-    assert max(errors(solve_opencv(g, c, method="PARK"))) < 1e-6
+    rot, trans = errors(solve_opencv(g, c, method="PARK"))
+    assert rot < 1e-8 and trans < 1e-6
 
 
 def test_trap_inverted_robot_poses_are_detected() -> None:
@@ -164,6 +166,6 @@ def test_trap_tsai_is_singular_for_a_camera_turned_by_180_degrees() -> None:
     g, c = pose_pairs(np.random.default_rng(12), 12, T_base_camera=X)
     tsai, park = solve_opencv(g, c, method="TSAI"), solve_opencv(g, c, method="PARK")
     assert rotation_error_deg(tsai[:3, :3], X[:3, :3]) > 90.0  # wrong even on exact data
-    assert rotation_error_deg(park[:3, :3], X[:3, :3]) < 1e-5
+    assert rotation_angle_deg(park[:3, :3], X[:3, :3]) < 1e-8
     sol = calibrate_hand_eye(g, c)
     assert sol.best != "TSAI" and any("tan(theta/2)" in w for w in sol.warnings)

@@ -7,15 +7,14 @@ import numpy as np
 from calibration.board import Chessboard
 from calibration.handeye import virtual_points
 from calibration.refine import RefineConfig, perturb, project_views, refine_poses, refine_reprojection
-from geometry.transforms import rotation_error_deg
-from tests.calibration.synthetic import T_BASE_CAMERA, T_GRIPPER_BOARD, K, pose_pairs
+from tests.calibration.synthetic import T_BASE_CAMERA, T_GRIPPER_BOARD, K, pose_pairs, rotation_angle_deg
 from tests.calibration.synthetic import perturb as jitter
 
 BOARD = Chessboard(9, 6, 0.03)
 
 
 def err(T: np.ndarray, ref: np.ndarray) -> tuple[float, float]:
-    return rotation_error_deg(T[:3, :3], ref[:3, :3]), 1000.0 * float(np.linalg.norm(T[:3, 3] - ref[:3, 3]))
+    return rotation_angle_deg(T[:3, :3], ref[:3, :3]), 1000.0 * float(np.linalg.norm(T[:3, 3] - ref[:3, 3]))
 
 
 def test_perturb_is_a_right_update_and_zero_is_identity() -> None:
@@ -35,7 +34,7 @@ def test_reprojection_refinement_recovers_the_truth_from_noise_free_corners() ->
     X0, Y0 = jitter(T_BASE_CAMERA, rng, 0.5, 10.0), jitter(T_GRIPPER_BOARD, rng, 0.5, 10.0)
     r = refine_reprojection(g, corners, P, K, dist, X0, Y0)
     assert r.initial_rms > 5.0 and r.rms < 1e-6 and r.unit == "px"
-    assert err(r.T_base_camera, T_BASE_CAMERA)[0] < 1e-6 and err(r.T_base_camera, T_BASE_CAMERA)[1] < 1e-5
+    assert err(r.T_base_camera, T_BASE_CAMERA)[0] < 1e-8 and err(r.T_base_camera, T_BASE_CAMERA)[1] < 1e-5
     assert err(r.T_gripper_board, T_GRIPPER_BOARD)[1] < 1e-5
     assert r.per_view_rms.shape == (10,)
 
