@@ -18,7 +18,6 @@ import hashlib
 import json
 import os
 import shutil
-import sys
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
@@ -165,44 +164,39 @@ def build_scene(cfg: GenConfig, scene_id: int, split: str, out: Path, renderer: 
     return res
 
 
-_WORKER: dict[str, Any] = {}
+class SceneBuilder:
+    """A local worker: one renderer, many scenes, written straight into ``out``."""
+
+    def __init__(self, cfg: GenConfig, out: str) -> None:
+        self.cfg, self.out = cfg, Path(out)
+        self.renderer = make_renderer(cfg)
+
+    def work(self, job: tuple[int, str]) -> SceneResult:
+        return build_scene(self.cfg, job[0], job[1], self.out, self.renderer)
 
 
-def _die_with_parent() -> None:
-    """Ask Linux to end this worker when the driver dies (a killed run leaves no orphans)."""
-    if sys.platform.startswith("linux"):
-        import ctypes
-        import signal
+def run_local(
+    cfg: GenConfig,
+    out: Path,
+    jobs: list[tuple[int, str]],
+    workers: int,
+    on_start: Callable[[list[int]], None] | None = None,
+) -> Iterator[SceneResult]:
+    """Build scenes in this process (workers = 1) or a process pool, one renderer per process.
 
-        PR_SET_PDEATHSIG = 1
-        ctypes.CDLL("libc.so.6", use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
-
-
-def _init_worker(cfg: GenConfig, out: str, lp_threads: int, child: bool = True) -> None:
-    if child:
-        _die_with_parent()
-    os.environ["LP_NUM_THREADS"] = str(lp_threads)
-    _WORKER["cfg"], _WORKER["out"] = cfg, Path(out)
-    _WORKER["renderer"] = make_renderer(cfg)
-
-
-def _work(job: tuple[int, str]) -> SceneResult:
-    return build_scene(_WORKER["cfg"], job[0], job[1], _WORKER["out"], _WORKER["renderer"])
-
-
-def run_local(cfg: GenConfig, out: Path, jobs: list[tuple[int, str]], workers: int) -> Iterator[SceneResult]:
-    """Build scenes in this process (workers = 1) or a process pool, one renderer per process."""
+    A pool worker that dies is replaced and its scene built again (:func:`common.scaleout.run_pool`).
+    """
     if workers <= 1 or len(jobs) <= 1:
-        _init_worker(cfg, str(out), os.cpu_count() or 1, child=False)
+        os.environ["LP_NUM_THREADS"] = str(os.cpu_count() or 1)
+        builder = SceneBuilder(cfg, str(out))
         for job in jobs:
-            yield _work(job)
+            yield builder.work(job)
         return
-    import multiprocessing as mp
+    from common.scaleout import run_pool
 
-    ctx = mp.get_context("spawn")  # a fresh interpreter per worker: Vulkan state is not fork-safe
-    threads = max(1, (os.cpu_count() or 1) // workers)
-    with ctx.Pool(workers, initializer=_init_worker, initargs=(cfg, str(out), threads)) as pool:
-        yield from pool.imap_unordered(_work, jobs)
+    threads = str(max(1, (os.cpu_count() or 1) // workers))
+    for _, res in run_pool(SceneBuilder, (cfg, str(out)), jobs, workers, {"LP_NUM_THREADS": threads}, on_start):
+        yield res
 
 
 # ---------------------------------------------------------------- driver side
