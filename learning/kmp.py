@@ -24,14 +24,32 @@ block is the analytic covariance of a function and its derivative::
 
 so ``k(t*, t*) = diag(1, 1 / l^2) (x) I_o``.
 
-Linear algebra: ``K + lambda Sigma`` is factorised once per lambda by Cholesky,
-``(K + lambda Sigma)^-1 mu`` is a Cholesky solve done at fit time (a mean
-prediction is then one (M x N) product), and the covariance uses triangular
-solves with ``L`` at prediction time (no explicit inverse; about
-``7 N^2 M`` multiply-adds for d = 3).  Unknowns are ordered
-dimension-major (output ``o``, then entry ``n``, then derivative order ``p``): the
-kernel part is ``I_o (x) K_t`` and the right-hand sides of output ``o`` are zero
-above block ``o``, so their triangular solves skip those rows.
+Linear algebra: ``K + lambda Sigma`` is factorised once per lambda by Cholesky
+(``L L^T``), ``(K + lambda Sigma)^-1 mu`` is a Cholesky solve done at fit time (a
+mean prediction is then one (M x N) product), and the covariance is
+``(N / lambda_cov) (k(t*, t*) - W^T W)`` with ``W = L^-1 k*^T``, a forward
+substitution at prediction time.  There is no explicit inverse: ``k* G k*^T`` with
+``G = (K + lambda Sigma)^-1`` formed explicitly loses several 1e-9 on a 400-entry
+database (d = 3) and up to 1e-4 in derivative mode to the cancellation against
+``k(t*, t*)``.
+
+Unknowns are ordered dimension-major (output ``o``, then entry ``n``, then derivative
+order ``p``; ``B = N P`` rows per output): the kernel part is ``I_o (x) K_t``, the
+off-diagonal blocks ``A_o'o = lambda Sigma_o'o`` (``o' != o``) are block diagonal
+(``Sigma_o'o`` holds the cross covariances ``Sigma_n[(p, o'), (p', o)]``), and the
+right-hand sides of output ``o`` are zero above block ``o``, so their substitution
+starts at block ``o``.  The substitution runs over the row blocks: off-diagonal blocks
+of ``L`` enter as matrix products, and each triangular diagonal block is halved
+recursively down to leaves of at most ``LEAF`` rows, solved by substitution in place,
+so nearly all the work is matrix-matrix products (a BLAS triangular solve with many
+right-hand sides is two to three times slower per multiply-add; multiplying by
+explicit inverses of the leaves instead is barely faster and loses accuracy on
+ill-conditioned databases, 1e-6 in a derivative-mode example).  The first block column
+needs no product: ``L_o'0 = lambda Sigma_o'0 L_00^-T``, so
+``L_o'0 W_0 = lambda Sigma_o'0 (L_00^-T W_0)`` for every ``o'`` after one back
+substitution.  About ``5.5 N^2 M`` multiply-adds for d = 3.  ``W^T W`` is summed per
+query over the rows that both factors have, once per pair of columns, so the
+predicted covariances are exactly symmetric.
 """
 
 from __future__ import annotations
@@ -42,7 +60,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.linalg import LinAlgError, cho_solve, cholesky, solve_triangular
+from scipy.linalg import LinAlgError, blas, cho_solve, cholesky
 
 from learning.database import DEFAULT_VIA_VARIANCE, VIA_DT_TOL, ReferenceDatabase, insert_via_points
 
@@ -117,6 +135,17 @@ def factorize(A: FloatArray, lam: float) -> FloatArray:
         ) from None
 
 
+LEAF = 64
+"""Most rows of a leaf of the covariance substitution (see the module docstring); 32 to 64 rows are
+the fastest with one BLAS thread (N = 400, d = 3), larger leaves make fewer but slower BLAS calls."""
+
+
+def leaf_edges(B: int, leaf: int = LEAF) -> tuple[int, ...]:
+    """Boundaries ``0 .. B`` of ``ceil(B / leaf)`` near-equal leaves."""
+    k = max(1, -(-B // leaf))
+    return tuple(B * i // k for i in range(k + 1))
+
+
 @dataclass(frozen=True, eq=False)
 class KMPState:
     """Everything a prediction needs: database, factors and weights.
@@ -165,43 +194,121 @@ def check_query(t_star: ArrayLike) -> FloatArray:
     return t
 
 
+def query_kernel(state: KMPState, t: FloatArray) -> FloatArray:
+    """Kernel blocks (M, P, N, P) between query times ``t`` (M,) and the database."""
+    return kernel_blocks(t, state.db.t, state.length_scale, state.derivatives)
+
+
+def mean_from_kernel(state: KMPState, Kq: FloatArray) -> FloatArray:
+    """Means (M, d) from the query kernel blocks ``Kq`` (M, P, N, P)."""
+    M, P, N, _ = Kq.shape
+    return (Kq.reshape(M * P, N * P) @ state.alpha.T).reshape(M, P * len(state.alpha))
+
+
+def leaf_solve(L: FloatArray, R: FloatArray, transpose: bool) -> None:
+    """``R <- L^-1 R`` (or ``L^-T R``) in place by substitution, ``L`` (s, s) lower triangular, ``R`` (s, c).
+
+    ``R^T`` is Fortran-ordered when ``R`` is C-ordered, so BLAS solves ``X^T L^T = R^T``
+    (``X^T L = R^T``) from the right on ``R``'s own memory.
+    """
+    out = blas.dtrsm(1.0, L, R.T, side=1, lower=1, trans_a=0 if transpose else 1, overwrite_b=1)
+    if not np.may_share_memory(out, R):
+        R[...] = out.T
+
+
+def lower_solve(L: FloatArray, edges: tuple[int, ...], R: FloatArray, i: int, j: int) -> None:
+    """``R[e_i:e_j] <- L[e_i:e_j, e_i:e_j]^-1 R[e_i:e_j]`` in place (``e = edges``, ``L`` lower triangular).
+
+    A range is halved into two solves joined by one matrix product; leaves are
+    solved by substitution.
+    """
+    a, b = edges[i], edges[j]
+    if j - i == 1:
+        leaf_solve(L[a:b, a:b], R[a:b], transpose=False)
+        return
+    m = (i + j) // 2
+    c = edges[m]
+    lower_solve(L, edges, R, i, m)
+    R[c:b] -= L[c:b, a:c] @ R[a:c]
+    lower_solve(L, edges, R, m, j)
+
+
+def upper_solve(L: FloatArray, edges: tuple[int, ...], R: FloatArray, i: int, j: int) -> None:
+    """``R[e_i:e_j] <- L[e_i:e_j, e_i:e_j]^-T R[e_i:e_j]`` in place, as :func:`lower_solve` for ``L^T``."""
+    a, b = edges[i], edges[j]
+    if j - i == 1:
+        leaf_solve(L[a:b, a:b], R[a:b], transpose=True)
+        return
+    m = (i + j) // 2
+    c = edges[m]
+    upper_solve(L, edges, R, m, j)
+    R[a:c] -= L[c:b, a:c].T @ R[c:b]
+    upper_solve(L, edges, R, i, m)
+
+
+def covariance_from_kernel(state: KMPState, Kq: FloatArray, leaf: int = LEAF) -> FloatArray:
+    """Covariances (M, d, d) from the query kernel blocks ``Kq`` (M, P, N, P); see the module docstring.
+
+    Block ``r`` of ``W`` (rows ``r B .. (r + 1) B``) is held as ``X_r`` (B, (r + 1) P M)
+    with columns ordered (output ``o <= r``, query derivative order ``p``, query ``m``):
+    the right-hand side of output ``r`` is ``k*^T``, those of outputs ``o < r`` are
+    ``-sum_j L_rj X_j``, and ``X_r = L_rr^-1`` of that.  ``leaf`` bounds the rows of the
+    substitution's leaves (the results agree to rounding for any ``leaf``).
+    """
+    M, P, N, _ = Kq.shape
+    O = state.db.dim // P
+    B, PM, V = N * P, P * M, O * P
+    L, lam = state.L_cov, state.lambda_cov
+    edges = leaf_edges(B, leaf)
+    n_leaves = len(edges) - 1
+    cross_cov = state.db.cov.reshape(N, P, O, P, O)
+    kT = np.ascontiguousarray(Kq.transpose(2, 3, 1, 0)).reshape(B, PM)  # rows (n, p'), columns (p, m)
+    gram = np.zeros((M, V, V))  # upper triangle of W^T W per query, index (o, p)
+    X: list[FloatArray] = []
+    Z0 = np.empty((B, 0))
+    for r in range(O):
+        rows = slice(r * B, (r + 1) * B)
+        Xr = np.empty((B, (r + 1) * PM))
+        Xr[:, r * PM :] = kT
+        if r:
+            # output 0: L_r0 X_0 = lambda Sigma_r0 Z0 (block diagonal), outputs 0 < o < r: products with X_j
+            S = -lam * cross_cov[:, :, r, :, 0]
+            if P == 1:
+                np.multiply(S.reshape(N, 1), Z0, out=Xr[:, :PM])
+            else:
+                Xr[:, :PM] = np.einsum("npq,nqc->npc", S, Z0.reshape(N, P, PM)).reshape(B, PM)
+            Xr[:, PM : r * PM] = 0.0
+            for j in range(1, r):
+                Xr[:, : (j + 1) * PM] -= L[rows, j * B : (j + 1) * B] @ X[j]
+        lower_solve(L[rows, rows], edges, Xr, 0, n_leaves)
+        if r == 0 and O > 1:
+            Z0 = Xr.copy()
+            upper_solve(L[rows, rows], edges, Z0, 0, n_leaves)
+        if r < O - 1:
+            X.append(Xr)
+        Xv = Xr.reshape(B, (r + 1) * P, M)
+        for a in range((r + 1) * P):
+            gram[:, a, a : (r + 1) * P] += np.einsum("rm,rhm->mh", Xv[:, a], Xv[:, a:])
+    cross = (gram + np.swapaxes(np.triu(gram, 1), 1, 2)).reshape(M, O, P, O, P).transpose(0, 2, 1, 4, 3)
+    prior = np.einsum("ab,ij->aibj", prior_covariance(state.length_scale, state.derivatives), np.eye(O))
+    cov = (N / lam) * (prior[None] - cross)
+    return cov.reshape(M, P * O, P * O)
+
+
 def kmp_mean(state: KMPState, t_star: ArrayLike) -> FloatArray:
     """Predicted means (M, d) at ``t_star`` (M,)."""
-    t = check_query(t_star)
-    N, d = state.db.mean.shape
-    P = 2 if state.derivatives else 1
-    Kq = kernel_blocks(t, state.db.t, state.length_scale, state.derivatives).reshape(len(t) * P, N * P)
-    return (Kq @ state.alpha.T).reshape(len(t), P * (d // P))
+    return mean_from_kernel(state, query_kernel(state, check_query(t_star)))
 
 
 def kmp_covariance(state: KMPState, t_star: ArrayLike) -> FloatArray:
     """Predicted covariances (M, d, d) at ``t_star`` (M,)."""
-    t = check_query(t_star)
-    N, d = state.db.mean.shape
-    M = len(t)
-    P = 2 if state.derivatives else 1
-    O = d // P
-    B = N * P  # rows per output block
-    Kq = kernel_blocks(t, state.db.t, state.length_scale, state.derivatives).reshape(M * P, B)
-    # W_o = L^-1 e_o (x) k*^T; rows of blocks before o are zero, so solve from block o on
-    W = []
-    for o in range(O):
-        rhs = np.zeros(((O - o) * B, M * P))
-        rhs[:B] = Kq.T
-        W.append(solve_triangular(state.L_cov[o * B :, o * B :], rhs, lower=True, check_finite=False))
-    cross = np.empty((M, P, O, P, O))
-    for o in range(O):
-        for o2 in range(o, O):
-            # sum over the rows both have: blocks o2 .. O-1
-            a = W[o][(o2 - o) * B :].reshape(-1, M, P)
-            b = W[o2].reshape(-1, M, P)
-            blk = np.einsum("rqa,rqb->qab", a, b)
-            cross[:, :, o, :, o2] = blk
-            cross[:, :, o2, :, o] = np.swapaxes(blk, 1, 2)
-    prior = np.einsum("ab,ij->aibj", prior_covariance(state.length_scale, state.derivatives), np.eye(O))
-    cov = (len(state.db) / state.lambda_cov) * (prior[None] - cross)
-    cov = cov.reshape(M, d, d)
-    return 0.5 * (cov + np.swapaxes(cov, 1, 2))
+    return covariance_from_kernel(state, query_kernel(state, check_query(t_star)))
+
+
+def kmp_predict(state: KMPState, t_star: ArrayLike) -> tuple[FloatArray, FloatArray]:
+    """Predicted means (M, d) and covariances (M, d, d) at ``t_star`` (M,), one kernel evaluation for both."""
+    Kq = query_kernel(state, check_query(t_star))
+    return mean_from_kernel(state, Kq), covariance_from_kernel(state, Kq)
 
 
 class KMP:
@@ -278,5 +385,4 @@ class KMP:
 
     def predict(self, t_star: ArrayLike) -> tuple[FloatArray, FloatArray]:
         """Means (M, d) and covariances (M, d, d) at ``t_star`` (M,)."""
-        state = self._state()
-        return kmp_mean(state, t_star), kmp_covariance(state, t_star)
+        return kmp_predict(self._state(), t_star)

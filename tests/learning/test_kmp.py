@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from learning import GMM, KMP, ReferenceDatabase
-from learning.kmp import kernel_blocks, prior_covariance
+from learning.kmp import covariance_from_kernel, kernel_blocks, leaf_edges, prior_covariance, query_kernel
 from tests.learning.test_gmm import trajectory_data
 
 
@@ -52,6 +52,36 @@ def test_matches_dense_formulas(derivatives: bool) -> None:
     np.testing.assert_allclose(mean, ref_mean, atol=1e-10)
     np.testing.assert_allclose(cov, ref_cov, atol=1e-10)
     np.testing.assert_allclose(kmp.predict_mean(t_star), mean, atol=0)
+
+
+@pytest.mark.parametrize(("N", "d", "derivatives"), [(150, 3, False), (70, 6, False), (70, 4, True)])
+@pytest.mark.parametrize("vias", [False, True])
+def test_blocked_covariance_matches_dense_solves(N: int, d: int, derivatives: bool, vias: bool) -> None:
+    # >= 2 outputs (first block column shortcut, products between output blocks), leaves of the
+    # default size and small leaves (several levels of recursive halving) against dense solves
+    db = random_db(N, d, seed=N + d)
+    kmp = KMP(length_scale=0.1, lambda_mean=0.8, lambda_cov=1.7, derivatives=derivatives).fit(db)
+    if vias:
+        rng = np.random.default_rng(11)
+        kmp = kmp.with_via_points(
+            [
+                (0.0, rng.normal(size=d)),  # inserted (or replaces an entry near 0) with the default 1e-8 I
+                (float(db.t[N // 3]), rng.normal(size=d), None),  # replaces an entry
+                (0.5 * float(db.t[N // 2] + db.t[N // 2 + 1]), rng.normal(size=d), 1e-4 * np.eye(d)),  # inserted
+            ]
+        )
+    t_star = np.concatenate([np.linspace(-0.1, 1.1, 37), [3.0]])
+    mean, cov = kmp.predict(t_star)
+    ref_mean, ref_cov = dense_kmp(kmp.database_, t_star, 0.1, 0.8, 1.7, derivatives)
+    assert kmp.state_.L_cov is not kmp.state_.L_mean
+    assert np.max(np.abs(mean - ref_mean)) < 1e-9
+    assert np.max(np.abs(cov - ref_cov)) < 1e-9
+    np.testing.assert_array_equal(cov, np.swapaxes(cov, 1, 2))
+    np.testing.assert_array_equal(kmp.predict_mean(t_star), mean)
+    B = len(kmp.database_) * (2 if derivatives else 1)
+    assert len(leaf_edges(B, 7)) - 1 >= 10
+    small_leaves = covariance_from_kernel(kmp.state_, query_kernel(kmp.state_, t_star), leaf=7)
+    assert np.max(np.abs(small_leaves - ref_cov)) < 1e-9
 
 
 def test_one_entry_closed_form() -> None:
