@@ -38,7 +38,7 @@ from learning.dtw import dtw_align
 from learning.frames import covariance_to_base, demonstration_in_frame, to_base
 from learning.gmm import GMM
 from learning.kmp import check_hyperparameters
-from learning.pose_kmp import PoseKMP
+from learning.pose_kmp import PoseKMP, poses_from_features
 from learning.signs import align_signs, sign_reference
 
 FloatArray = NDArray[np.float64]
@@ -132,8 +132,10 @@ class Skill:
         start_pose: ArrayLike | None = None,
         end_pose: ArrayLike | None = None,
         n: int = 100,
+        via_poses: Sequence[tuple[float, ArrayLike]] = (),
+        covariances: bool = True,
     ) -> Plan:
-        """Plan the skill for an object pose, optionally from a start pose and to an end pose.
+        """Plan the skill for an object pose, optionally from a start pose, through via poses, to an end pose.
 
         Parameters
         ----------
@@ -144,6 +146,10 @@ class Skill:
             TCP poses ``T_base_tcp`` at phase 0 and 1, added as via points.
         n : int
             Number of samples, evenly spaced in phase over [0, 1].
+        via_poses : sequence of (phase, pose)
+            More TCP poses ``T_base_tcp`` ((4, 4) or (7,)) the plan must pass, at phases in [0, 1].
+        covariances : bool
+            False skips the covariance prediction (most of the cost); ``covariances`` is then (0, 6, 6).
 
         Returns
         -------
@@ -156,13 +162,19 @@ class Skill:
         T_bo = np.eye(4) if self.frame == "base" else transform_from_pose_like(T_base_object, "T_base_object")
         T_ob = invert_transform(T_bo)
         vias = []
-        for s, pose, label in ((0.0, start_pose, "start_pose"), (1.0, end_pose, "end_pose")):
+        wanted = [(0.0, start_pose, "start_pose"), *((s, v, f"via_poses[{i}]") for i, (s, v) in enumerate(via_poses))]
+        for s, pose, label in (*wanted, (1.0, end_pose, "end_pose")):
             if pose is None:
                 continue
+            if not 0.0 <= float(s) <= 1.0:
+                raise ValueError(f"plan: {label} has phase {s}, expected a phase in [0, 1]")
             p, q = pose_from_transform(T_ob @ transform_from_pose_like(pose, label))
-            vias.append((s, p, q))
+            vias.append((float(s), p, q))
         kmp = self.kmp.with_via_points(vias) if vias else self.kmp
         phase = np.linspace(0.0, 1.0, int(n), dtype=np.float64)
+        if not covariances:
+            p, q = poses_from_features(kmp.kmp_.predict_mean(phase), kmp.q_aux_)
+            return Plan(phase * float(self.duration), *to_base(p, q, T_bo), np.zeros((0, 6, 6)))
         p, q, cov = kmp.predict(phase)
         p_b, q_b = to_base(p, q, T_bo)
         return Plan(phase * float(self.duration), p_b, q_b, covariance_to_base(cov, T_bo, self.q_ref))

@@ -67,6 +67,22 @@ def test_plan_reaches_start_and_end_poses_within_half_a_millimetre() -> None:
     np.testing.assert_allclose(skill.plan(vec, n=10).positions, skill.plan(T, n=10).positions, atol=1e-12)
 
 
+def test_plan_passes_a_via_pose_and_skips_covariances_on_request() -> None:
+    skill = fit_skill(synthetic_demos(4, 150), CONFIG)
+    T = object_pose(13)
+    _, p_loc, q_loc = local_pick(50, 999)
+    via = T @ transform_from_pose(p_loc[25] + [0.03, 0.02, 0.02], q_loc[25])
+    plan = skill.plan(T, n=81, via_poses=[(0.5, via)])
+    assert np.linalg.norm(plan.positions[40] - via[:3, 3]) < 5e-4  # sample 40 of 81 is phase 0.5
+    assert np.linalg.norm(skill.plan(T, n=81).positions[40] - via[:3, 3]) > 0.02  # without it, elsewhere
+    fast = skill.plan(T, n=81, via_poses=[(0.5, via)], covariances=False)
+    np.testing.assert_allclose(fast.positions, plan.positions, atol=1e-12)
+    np.testing.assert_allclose(fast.quaternions, plan.quaternions, atol=1e-12)
+    assert fast.covariances.shape == (0, 6, 6)
+    with pytest.raises(ValueError, match=r"via_poses\[0\] has phase 1.5"):
+        skill.plan(T, via_poses=[(1.5, via)])
+
+
 def test_base_frame_skill_ignores_the_object_pose() -> None:
     skill = fit_skill(synthetic_demos(3, 120), dataclasses.replace(CONFIG, frame="base"))
     np.testing.assert_array_equal(skill.plan(np.eye(4), n=5).positions, skill.plan(object_pose(3), n=5).positions)
