@@ -182,7 +182,10 @@ def run_ray(
     try:
         n = max(1, min(workers, len(jobs)))
         actor_cls = ray.remote(num_cpus=1, max_restarts=-1, max_task_retries=-1)(_Actor)
-        actors = [actor_cls.remote(make, args, env or {}) for _ in range(n)]  # type: ignore[attr-defined]
+        # the constructor's arguments are held here for the whole run: a restarted actor reads them
+        # again, and Ray frees an object nobody references (large arguments live in the object store)
+        held = [ray.put(make), ray.put(args), ray.put(env or {})]
+        actors = [actor_cls.remote(*held) for _ in range(n)]  # type: ignore[attr-defined]
         if on_start is not None:
             on_start(actors)
         queue = list(range(len(jobs)))
