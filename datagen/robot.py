@@ -255,6 +255,24 @@ def solve_ik(
     return q, bool(ok) and inside
 
 
+def ik_solver() -> Any:
+    """IK of a Panda of its own (a SAPIEN scene without objects): ``ik(T_base_tcp, q_init) -> (q, ok)``."""
+    from datagen.vulkan import configure_vulkan
+
+    configure_vulkan()
+    import sapien
+
+    scene = sapien.Scene()
+    panda = load_panda(scene)
+    model = panda.create_pinocchio_model()
+
+    def ik(T_base_tcp: np.ndarray, q_init: np.ndarray) -> tuple[np.ndarray, bool]:
+        return solve_ik(panda, T_base_tcp, q_init, model)
+
+    ik.scene = scene  # type: ignore[attr-defined]  # keeps the articulation alive as long as the solver
+    return ik
+
+
 # ------------------------------------------------------- collision geometry
 HAND_LINK = "panda_hand"
 """Name of the hand link (rigidly fixed to the flange ``panda_link8``)."""

@@ -273,11 +273,17 @@ def sample_lighting(rng: np.random.Generator) -> Lighting:
     )
 
 
-def sample_scene(seed: int, scene_id: int, n_views: int, scene_cfg: SceneConfig, view_cfg: ViewConfig) -> SceneSpec:
+def sample_scene(
+    seed: int, scene_id: int, n_views: int, scene_cfg: SceneConfig, view_cfg: ViewConfig, bin_side: str = "right"
+) -> SceneSpec:
     """Sample one workstation scene and let its loose objects come to rest.
 
-    The scene depends only on ``(seed, scene_id)`` and the configs.
+    The scene depends only on ``(seed, scene_id)``, the configs and ``bin_side``
+    (:data:`datagen.workcell.BIN_SIDES`; the data sets keep the bin on the right).
+    A scene with the bin on the left draws the same numbers as its right-hand twin,
+    with the bin's y and yaw mirrored.
     """
+    mirror = 1.0 if wc.bin_zone_y(bin_side) == wc.BIN_ZONE_Y else -1.0
     rng = scene_rng(seed, scene_id)
     objects = workcell_objects(rng)
     taken: list[sg.Polygon] = []
@@ -285,7 +291,8 @@ def sample_scene(seed: int, scene_id: int, n_views: int, scene_cfg: SceneConfig,
 
     if rng.random() < scene_cfg.p_bin:
         bin_xy = rng.uniform([wc.BIN_ZONE_X[0], wc.BIN_ZONE_Y[0]], [wc.BIN_ZONE_X[1], wc.BIN_ZONE_Y[1]])
-        T_bin = transform_from(rotation_about_z(rng.normal(0, 0.15)), [bin_xy[0], bin_xy[1], wc.TABLE_TOP_Z])
+        yaw = mirror * rng.normal(0, 0.15)
+        T_bin = transform_from(rotation_about_z(yaw), [bin_xy[0], mirror * bin_xy[1], wc.TABLE_TOP_Z])
         bin_size = (*wc.BIN_SIZE, wc.BIN_WALL)
         objects.append(
             ObjectSpec(

@@ -83,7 +83,17 @@ BIN_WALL = 0.006
 BIN_ZONE_X = (0.34, 0.62)
 """Range of the bin centre along world x (m)."""
 BIN_ZONE_Y = (-0.66, -0.58)
-"""Range of the bin centre along world y (m): on the robot's right, beyond the rails."""
+"""Range of the bin centre along world y (m): on the robot's right, beyond the rails (the data sets' side)."""
+BIN_SIDES = ("right", "left")
+"""Where the bin may stand: in :data:`BIN_ZONE_Y` on the robot's right, or in its mirror image on the left."""
+
+
+def bin_zone_y(side: str) -> tuple[float, float]:
+    """Range of the bin centre along world y (m) on the robot's ``side`` (one of :data:`BIN_SIDES`)."""
+    if side not in BIN_SIDES:
+        raise ValueError(f"bin side {side!r}: expected one of {', '.join(BIN_SIDES)}")
+    return BIN_ZONE_Y if side == "right" else (-BIN_ZONE_Y[1], -BIN_ZONE_Y[0])
+
 
 # --------------------------------------------------------------- object zones
 OBJECT_ZONE_X = (0.28, 0.74)

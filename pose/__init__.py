@@ -56,6 +56,7 @@ clamp_model the clamp's surface samples and resting poses.
 icp         visibility, ICP on the support plane (x, y, yaw), fit covariance.
 robust      the robust method (``robust``, ``robust_noicp``).
 grasp       ``grasp_pose`` and ``approach_pose`` (top-down, for the Panda).
+masks       a detection's dark pixels as its object mask (the clamps are black).
 dataset     reading a datagen split (the issue-2 contract).
 pipeline    running methods over a split with ground-truth or detector boxes.
 evaluate    matching, errors, the error table.
