@@ -11,17 +11,18 @@ from __future__ import annotations
 import contextlib
 import io
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
+import cv2
 import numpy as np
 
 from calibration import load_handeye
 from calibration.cli import main as calibration_cli
 from datagen.io import write_json_atomic
 from demo.world import Capture
-from geometry.transforms import invert_transform, rotation_error_deg
+from geometry.transforms import invert_transform, rotation_error_deg, transform_points
 
 
 @dataclass(frozen=True)
@@ -50,18 +51,50 @@ def _cli(args: list[str]) -> None:
         raise RuntimeError(f"calibration {args[0]} failed: {buf.getvalue().strip().splitlines()[-1:]}")
 
 
+INLIER_M = 0.003
+"""A depth point within this distance of the fitted clamp surface is explained by the clamp (m)."""
+REFIT_RESIDUAL = 0.0022
+"""RMS residual (m) above which a pose is fitted again: clamps fit to 1.0-2.1 mm (5th-95th percentile)."""
+REFIT_INLIERS = 0.75
+"""Fraction of the depth points on the fitted surface below which a pose is fitted again: clamps 0.74-0.98."""
+SPLIT_EXTENT_MM = 55.0
+"""A badly fitting detection whose points span more than this (mm) may be two clamps: a clamp spans 45."""
+CALIBRATION_SUPERSAMPLE = 2
+"""Chessboard views are rendered at this multiple of the camera's size and area-averaged (anti-aliased corners)."""
+_CAPTURE_SCENES: dict[Any, Any] = {}
+
+
+def capture_scene(config: Any) -> Any:
+    """The calibration's SAPIEN scene for ``config``, built once per process (shaders compile once).
+
+    The workcell's look is the workstation's own (material seed 0) whatever the
+    capture's seed, so a scene built for one episode renders the next one's views
+    exactly as a fresh one would.
+    """
+    from calibration.capture import CaptureScene
+
+    key = (config.board, config.plate, config.camera, config.render)
+    if key not in _CAPTURE_SCENES:
+        _CAPTURE_SCENES[key] = CaptureScene(config.board, config.plate, config.camera, config=config.render, seed=0)
+    return _CAPTURE_SCENES[key]
+
+
 def calibrate(folder: Path, poses: int, seed: int) -> Calibration:
     """Capture chessboard views in the simulated workcell and calibrate.
 
     A finished calibration in ``folder`` made with the same ``poses`` and ``seed`` is reused.
     """
+    from calibration.capture import CaptureConfig, simulate, write_capture
+    from calibration.render import RenderConfig
+
     handeye = folder / "handeye.json"
-    params = {"poses": poses, "seed": seed}
+    params = {"poses": poses, "seed": seed, "supersample": CALIBRATION_SUPERSAMPLE}
     stamp = folder / "params.json"
     if not (handeye.exists() and stamp.exists() and json.loads(stamp.read_text()) == params):
         cap = folder / "capture"
+        config = CaptureConfig(n_poses=poses, seed=seed, render=RenderConfig(supersample=CALIBRATION_SUPERSAMPLE))
+        write_capture(simulate(config, capture_scene(config), progress=False), config, cap, overwrite=True)
         board = ["--board", "9x6", "--square", "0.03"]
-        _cli(["capture-sim", "--out", str(cap), "--poses", str(poses), "--seed", str(seed), "--quiet", "--overwrite"])
         _cli(["intrinsics", "--images", str(cap / "images"), *board, "--out", str(folder / "camera.json"),
               "--quiet", "--overwrite"])  # fmt: skip
         _cli(["handeye", "--images", str(cap / "images"), "--robot-poses", str(cap / "robot_poses.json"),
@@ -73,25 +106,139 @@ def calibrate(folder: Path, poses: int, seed: int) -> Calibration:
     return Calibration(K, load_handeye(handeye), folder)
 
 
+_DETECTORS: dict[str, Any] = {}
+
+
+def detector(weights: str = "") -> Any:
+    """The detector of ``weights`` (empty: the shipped ones), loaded once per process."""
+    if weights not in _DETECTORS:
+        from detector import Detector
+
+        _DETECTORS[weights] = Detector.load(weights) if weights else Detector.load()
+    return _DETECTORS[weights]
+
+
 class Perception:
     """Detector + pose estimator behind the calibrated camera."""
 
     def __init__(self, calib: Calibration, weights: str = "", min_score: float = 0.5) -> None:
-        from detector import Detector
-
         self.calib = calib
-        self.detector = Detector.load(weights) if weights else Detector.load()
+        self.detector = detector(weights)
         self.min_score = min_score
 
-    def detections(self, capture: Capture) -> list[Any]:
-        """Detector output ``(bbox_xyxy, score, category_id)`` above the score threshold."""
-        return [d for d in self.detector.detect(capture.rgb) if d[1] >= self.min_score]
+    def detections(self, capture: Capture, min_score: float | None = None) -> list[Any]:
+        """Detector output ``(bbox_xyxy, score, category_id)`` at or above ``min_score`` (default: the configured)."""
+        threshold = self.min_score if min_score is None else min_score
+        return [d for d in self.detector.detect(capture.rgb, conf=min(threshold, 0.25)) if d[1] >= threshold]
 
-    def estimate(self, capture: Capture) -> list[Any]:
-        """Clamp poses (pose.ObjectPose) in the base frame from one capture."""
-        from pose import estimate
+    def estimate(self, capture: Capture, min_score: float | None = None) -> list[Any]:
+        """Clamp poses (pose.ObjectPose) in the base frame from one capture, detections from ``min_score`` up.
 
-        dets = self.detections(capture)
+        A pose that fits badly (:func:`fits_badly`) is estimated again from the detection's dark pixels
+        only (:func:`pose.masks.dark_mask`: a neighbour whose depth continues the clamp's drops out) and
+        with every resting pose of the clamp, not only those of the detected class (a clamp lying beside
+        a rail is sometimes called "on rail"); the better fit is kept.  One that still fits badly and
+        spans more than one clamp is split in two (two clamps touching each other get one box) and each
+        half is estimated on its own.
+        """
+        return self.estimate_detailed(capture, min_score)[0]
+
+    def estimate_detailed(self, capture: Capture, min_score: float | None = None) -> tuple[list[Any], list[Any]]:
+        """:meth:`estimate`, and the detections that gave no pose (``pose.records.Skipped``, with the reason)."""
+        from pose import estimate_detailed
+        from pose.masks import with_dark_mask
+        from pose.records import as_detection
+
+        dets = [as_detection(d, i) for i, d in enumerate(self.detections(capture, min_score))]
+        if not dets:
+            return [], []
+        poses, skipped = estimate_detailed(dets, capture.depth, self.calib.K, self.calib.T_base_camera)
+        poses = [with_inliers(p, capture.depth, self.calib) for p in poses]
+        bad = [i for i, p in enumerate(poses) if fits_badly(p)]
+        masked = [with_dark_mask(capture.rgb, dets[poses[i].detection_index]) for i in bad]
+        for i, refit in zip(bad, self.refit(masked, capture)):
+            if refit is not None and better(refit, poses[i]):
+                poses[i] = replace(refit, detection_index=poses[i].detection_index)
+        out = []
+        for p in poses:
+            halves = self.split(p, capture) if fits_badly(p) and max(p.info["extent_mm"][:2]) > SPLIT_EXTENT_MM else []
+            out += halves or [p]
+        return out, list(skipped)
+
+    def refit(self, dets: list[Any], capture: Capture) -> list[Any]:
+        """Poses of ``dets`` with every resting pose tried (None where a detection gave none), in order."""
+        from pose import estimate_detailed
+        from pose.config import FitConfig, RobustConfig
+
         if not dets:
             return []
-        return list(estimate(dets, capture.depth, self.calib.K, self.calib.T_base_camera, method="robust"))
+        any_pose = RobustConfig(fit=FitConfig(trust_category=False))
+        view = (capture.depth, self.calib.K, self.calib.T_base_camera)
+        found = {p.detection_index: p for p in estimate_detailed(dets, *view, config=any_pose)[0]}
+        return [with_inliers(found[i], capture.depth, self.calib) if i in found else None for i in range(len(dets))]
+
+    def split(self, pose: Any, capture: Capture) -> list[Any]:
+        """The pose's depth pixels cut in two (2-means on their base-frame xy), each half estimated on its own;
+        the halves that fit well, or nothing."""
+        from pose.records import Detection
+
+        pts = pixel_points(pose.pixels, capture.depth, self.calib)
+        side = two_means(pts[:, :2])
+        dets = []
+        for k in (0, 1):
+            mask = np.zeros(capture.depth.shape, np.uint8)
+            mask[pose.pixels[side == k, 0], pose.pixels[side == k, 1]] = 1
+            dets.append(Detection(pose.bbox_xyxy, pose.score, pose.category_id, cv2.dilate(mask, np.ones((3, 3))) > 0))
+        halves = [h for h in self.refit(dets, capture) if h is not None and not fits_badly(h)]
+        return [replace(h, detection_index=pose.detection_index) for h in halves]
+
+
+def fits_badly(pose: Any) -> bool:
+    """True when a pose's depth points fit the clamp worse than a clamp's do (:data:`REFIT_RESIDUAL`,
+    :data:`REFIT_INLIERS`)."""
+    return bool(pose.residual > REFIT_RESIDUAL or pose.info["inliers"] < REFIT_INLIERS)
+
+
+def better(a: Any, b: Any) -> bool:
+    """True when pose ``a`` explains more of its points than ``b`` (then the smaller residual)."""
+    return bool((a.info["inliers"], -a.residual) > (b.info["inliers"], -b.residual))
+
+
+def two_means(xy: np.ndarray, iterations: int = 10) -> np.ndarray:
+    """Labels (n,) 0 / 1 of points (n, 2) by 2-means, started from the extremes along the principal axis."""
+    centred = xy - xy.mean(axis=0)
+    axis = np.linalg.svd(centred, full_matrices=False)[2][0]
+    s = centred @ axis
+    c = np.stack([xy[int(np.argmin(s))], xy[int(np.argmax(s))]])
+    labels = np.zeros(len(xy), dtype=np.intp)
+    for _ in range(iterations):
+        labels = np.argmin(np.linalg.norm(xy[:, None, :] - c[None], axis=2), axis=1)
+        if labels.min() == labels.max():
+            break
+        c = np.stack([xy[labels == k].mean(axis=0) for k in (0, 1)])
+    return labels
+
+
+def pixel_points(pixels: np.ndarray, depth: np.ndarray, calib: Calibration) -> np.ndarray:
+    """Base-frame points (n, 3) of depth pixels (n, 2) (row, col), through the calibrated camera."""
+    from geometry.camera import backproject
+
+    rows, cols = pixels[:, 0], pixels[:, 1]
+    p_cam = backproject(np.column_stack([cols, rows]).astype(np.float64), depth[rows, cols], calib.K)
+    return transform_points(calib.T_base_camera, p_cam)
+
+
+def with_inliers(pose: Any, depth: np.ndarray, calib: Calibration) -> Any:
+    """The pose with ``info["inliers"]``: the fraction of its depth points within :data:`INLIER_M` of the
+    fitted clamp surface, and ``info["extent_mm"]``: the points' extent along the clamp's axes.
+
+    A dark distractor the detector takes for a clamp fits the clamp model with a residual like a clamp's,
+    but its points spill beyond the clamp: fewer of them lie on the fitted surface.
+    """
+    from pose.clamp_model import clamp_model
+
+    p_obj = transform_points(invert_transform(pose.T_base_object), pixel_points(pose.pixels, depth, calib))
+    dist, _ = clamp_model().tree.query(p_obj)
+    info = {**pose.info, "inliers": round(float(np.mean(dist < INLIER_M)), 3),
+            "extent_mm": [round(float(v) * 1000.0, 1) for v in np.ptp(p_obj, axis=0)]}  # fmt: skip
+    return replace(pose, info=info)

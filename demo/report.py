@@ -10,7 +10,7 @@ import numpy as np
 
 from datagen.io import write_png_atomic
 from datagen.recording import log_camera_view, recording
-from demo.pipeline import Report
+from demo.records import Report
 
 
 def format_report(report: Report) -> str:
@@ -19,13 +19,20 @@ def format_report(report: Report) -> str:
         f"calibration: camera pose error {report.calibration.get('rotation_deg', float('nan')):.3f} deg, "
         f"{report.calibration.get('translation_mm', float('nan')):.2f} mm "
         f"(hand-eye from {report.calibration.get('poses', 0):.0f} chessboard views)",
-        f"{'#':>2} {'clamp':<14} {'detected as':<15} {'score':>5} {'pos err mm':>10} {'yaw err deg':>11}  outcome",
+        f"{'#':>2} {'clamp':<14} {'detected as':<15} {'score':>5} {'pos err mm':>10} {'yaw err deg':>11}  "
+        f"{'plan':<24} outcome",
     ]
     for i, a in enumerate(report.attempts, 1):
         lines.append(
             f"{i:>2} {a.target:<14} {a.category:<15} {a.score:>5.2f} {a.position_error_mm:>10.1f} "
-            f"{a.yaw_error_deg:>11.1f}  {a.outcome}"
+            f"{a.yaw_error_deg:>11.1f}  {a.plan or '-':<24} {a.outcome}"
         )
+    left = [f"{r.name} ({r.left})" for r in report.clamp_records if r.left]
+    unreachable = [r.name for r in report.clamp_records if not r.reachable]
+    if left:
+        lines.append(f"left on the table: {', '.join(left)}")
+    if unreachable:
+        lines.append(f"out of the arm's reach: {', '.join(unreachable)}")
     lines.append(
         f"placed {report.placed} of {report.clamps} clamps in the bin in {len(report.attempts)} attempts "
         f"({report.sim_seconds:.0f} s simulated, {report.wall_seconds:.0f} s wall)"

@@ -5,6 +5,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
+from datagen import robot
+from demo.motion import IK
 from demo.teacher import TeacherConfig, pick_demonstrations, place_demonstrations
 from learning.demonstrations import write_demonstrations
 from learning.skill import Skill, SkillConfig, fit_skill
@@ -13,10 +15,15 @@ from learning.skill_file import load_skill, save_skill
 
 @dataclass(frozen=True)
 class Skills:
-    """The two learned skills of the workstation task."""
+    """The learned skills of the workstation task."""
 
     pick: Skill  # in the frame "approach": approach a clamp and reach its grasp
-    place: Skill  # in the frame "bin": carry a lifted clamp over the bin
+    place: Skill  # in the frame "carry": carry a lifted clamp to the drop pose (the default planner)
+    place_bin: Skill  # in the frame "bin", as in the thesis: the same demonstrations (planner "vanilla")
+
+    def as_dict(self) -> dict[str, Skill]:
+        """The skills by name, as demo.planning reads them."""
+        return {"pick": self.pick, "place": self.place, "place_bin": self.place_bin}
 
 
 LENGTH_SCALE = 0.25
@@ -29,21 +36,28 @@ path from a clamp near the robot's base cut low past the base, out of the Panda'
 clamp/bin pairs reachable, against 69 of 72 at 0.5; the other three are out of reach at any scale)."""
 
 
-def teach(out: Path, teacher: TeacherConfig | None = None, ik: object | None = None) -> Skills:
-    """Record demonstrations into ``out/demos/{pick,place}``, learn both skills, save them as skill files."""
+def teach(out: Path, teacher: TeacherConfig | None = None, ik: IK | None = None) -> Skills:
+    """Record demonstrations into ``out/demos/{pick,place}``, learn the skills, save them as skill files.
+
+    ``ik`` checks that the Panda can follow every demonstration (default: a Panda of its own).
+    """
     teacher = teacher or TeacherConfig()
+    ik = ik or robot.ik_solver()
     pick_demos = pick_demonstrations(teacher, ik)
     place_demos = place_demonstrations(teacher, ik)
     for name, demos in (("pick", pick_demos), ("place", place_demos)):
         (out / "demos" / name).mkdir(parents=True, exist_ok=True)
         write_demonstrations(out / "demos" / name, demos, overwrite=True)
-    pick = fit_skill(pick_demos, SkillConfig(frame="approach", length_scale=LENGTH_SCALE))
-    place = fit_skill(place_demos, SkillConfig(frame="bin", length_scale=PLACE_LENGTH_SCALE))
-    save_skill(out / "pick.npz", pick, overwrite=True)
-    save_skill(out / "place.npz", place, overwrite=True)
-    return Skills(pick, place)
+    skills = Skills(
+        fit_skill(pick_demos, SkillConfig(frame="approach", length_scale=LENGTH_SCALE)),
+        fit_skill(place_demos, SkillConfig(frame="carry", length_scale=PLACE_LENGTH_SCALE)),
+        fit_skill(place_demos, SkillConfig(frame="bin", length_scale=PLACE_LENGTH_SCALE)),
+    )
+    for name, skill in skills.as_dict().items():
+        save_skill(out / f"{name}.npz", skill, overwrite=True)
+    return skills
 
 
 def load_skills(out: Path) -> Skills:
     """The skills saved by :func:`teach`."""
-    return Skills(load_skill(out / "pick.npz"), load_skill(out / "place.npz"))
+    return Skills(*(load_skill(out / f"{name}.npz") for name in ("pick", "place", "place_bin")))

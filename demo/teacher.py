@@ -37,9 +37,10 @@ APPROACH_HEIGHT = 0.08
 """Height of the pre-grasp pose above the grasp (m)."""
 LIFT_HEIGHT = 0.10
 """How far a grasped clamp is lifted straight up before the place skill starts (m)."""
-DROP_HEIGHT = 0.14
-"""TCP height above the bin's floor where the place skill ends (m): the bin is 0.10 m tall and the clamp
-hangs about 2 cm below the TCP, so it drops from just above the rim."""
+DROP_HEIGHT = 0.11
+"""TCP height above the bin's floor where the place skill ends (m): the fingertips reach just inside the
+0.10 m tall bin while the hand stays above its rim, and the clamp, hanging 1-3 cm below the TCP, falls
+about 6 cm (from higher up, one landing on the clamps already there bounced over the wall)."""
 
 
 @dataclass(frozen=True)
@@ -187,6 +188,16 @@ def bin_pose(rng: np.random.Generator) -> np.ndarray:
     return transform_from(rotation_about_z(rng.normal(0.0, 0.15)), [xy[0], xy[1], wc.TABLE_TOP_Z])
 
 
+def carry_frame(T_base_start: np.ndarray, T_base_drop: np.ndarray) -> np.ndarray:
+    """T_base_carry (4, 4): at the drop pose's TCP position, x horizontal along the way from the start to it.
+
+    The place skill is learned in this frame rather than the bin's: a carry to a bin on the left looks
+    in it like a carry to a bin on the right, so demonstrations with the bin on one side serve both.
+    """
+    d = T_base_drop[:2, 3] - T_base_start[:2, 3]
+    return transform_from(rotation_about_z(np.arctan2(d[1], d[0])), T_base_drop[:3, 3])
+
+
 def drop_pose(T_base_bin: np.ndarray) -> np.ndarray:
     """TCP pose above the bin's centre where the clamp is let go: hand down, the home pose's yaw."""
     T = robot.tcp_pose(robot.HOME_QPOS)
@@ -209,7 +220,8 @@ def place_demonstrations(cfg: TeacherConfig, ik: object | None = None) -> list[D
         start = lifted(rail_grasp(random_table_pose(rng)), LIFT_HEIGHT)
         goal = drop_pose(T_bin)
         poses = (start, lifted(goal, 0.04), goal)
-        demo = demonstrate(rng, cfg, poses, True, 0.08, {"bin": T_bin}, f"place_{len(demos)}")
+        frames = {"bin": T_bin, "carry": carry_frame(start, goal)}
+        demo = demonstrate(rng, cfg, poses, True, 0.08, frames, f"place_{len(demos)}")
         if reachable(demo, ik):
             demos.append(demo)
     return demos

@@ -107,6 +107,28 @@ class World:
         depth = apply_depth_noise(read_depth(self.camera), self.depth_noise, self.rng)
         return Capture(read_rgb(self.camera), depth, self.model.K(), wc.workstation_camera_pose())
 
+    def visibility(self) -> dict[str, float]:
+        """Each clamp's visible fraction in the workstation camera now (visible / unoccluded pixels), from the
+        rendered segmentation (ground truth, for the report only)."""
+        from dataclasses import replace
+
+        from datagen.labels import amodal_mask
+        from datagen.render_sapien import read_entity_ids
+        from datagen.scene import View
+
+        self.scene.update_render()
+        self.camera.take_picture()
+        ids = read_entity_ids(self.camera)
+        view = View(self.model.K(), wc.workstation_camera_pose(), self.model.width, self.model.height, "workstation")
+        out = {}
+        for obj in self.spec.objects:
+            if obj.shape != "clamp":
+                continue
+            amodal = amodal_mask(replace(obj, T_world_object=self.pose_of(obj.name)), view)
+            visible = ids == self.bodies[obj.name].entity.per_scene_id
+            out[obj.name] = round(float((visible & amodal).sum()) / max(int(amodal.sum()), 1), 3)
+        return out
+
     def pose_of(self, name: str) -> np.ndarray:
         """True T_world_object (4, 4) of an object right now."""
         return self.bodies[name].entity.pose.to_transformation_matrix().astype(np.float64)
@@ -114,6 +136,20 @@ class World:
     def clamp_names(self) -> list[str]:
         """Names of every clamp in the scene."""
         return [o.name for o in self.spec.objects if o.shape == "clamp"]
+
+    def clamp_poses(self) -> dict[str, np.ndarray]:
+        """True T_world_clamp (4, 4) of every clamp right now, by name."""
+        return {n: self.pose_of(n) for n in self.clamp_names()}
+
+    def on_table(self) -> list[str]:
+        """Clamps still in play: on the table top (or held above it), not in the bin, not fallen off."""
+        out = []
+        for name in self.clamp_names():
+            x, y, z = self.pose_of(name)[:3, 3]
+            on = wc.TABLE_X[0] < x < wc.TABLE_X[1] and wc.TABLE_Y[0] < y < wc.TABLE_Y[1] and z > wc.TABLE_TOP_Z - 0.01
+            if on and not self.in_bin(name):
+                out.append(name)
+        return out
 
     def _in_bin_frame(self, p_world: np.ndarray) -> tuple[tuple[float, ...], np.ndarray] | None:
         """The bin's size (sx, sy, sz, wall) and a point (3,) in the bin's current frame; None without a bin."""

@@ -10,8 +10,11 @@ import pytest
 
 from datagen.config import ViewConfig
 from demo.__main__ import main
-from demo.pipeline import DemoConfig, demo_scene, run
+from demo.accounting import OUTCOMES
+from demo.pipeline import DemoConfig, demo_scene, run, run_episode
 from demo.report import format_report
+from demo.skills import teach
+from demo.teacher import TeacherConfig
 
 
 @pytest.mark.slow
@@ -22,16 +25,33 @@ def test_a_small_demo_clears_the_table(tmp_path: Path) -> None:
     assert 0 < report.calibration["translation_mm"] < 5.0
     assert report.calibration["rotation_deg"] < 0.5
     assert report.attempts, "the detector found no clamp"
+    assert all(a.outcome in OUTCOMES for a in report.attempts)
     for a in report.attempts:
-        if not a.outcome.startswith("unreachable"):
+        if a.target != "none":
             assert a.position_error_mm < 10.0
     assert report.placed >= report.clamps - 1
+    assert report.reachable == report.clamps  # the demo's scenes keep every clamp within reach
     saved = json.loads((tmp_path / "run" / "report.json").read_text())
     assert saved["placed"] == report.placed
+    assert [a["outcome"] for a in saved["attempts"]] == [a.outcome for a in report.attempts]
+    assert saved["looks"] and all({"estimates", "unseen", "skipped"} <= set(look) for look in saved["looks"])
     assert (tmp_path / "run" / "demo.png").stat().st_size > 0
     assert (tmp_path / "run" / "demo.rrd").stat().st_size > 0
     assert (tmp_path / "run" / "skills" / "pick.npz").exists()
     assert f"placed {report.placed} of {report.clamps}" in format_report(report)
+
+
+@pytest.mark.slow
+def test_skills_taught_with_the_bin_on_the_right_serve_a_bin_on_the_left(tmp_path: Path) -> None:
+    skills = teach(tmp_path / "skills", TeacherConfig(n_demos=6, seed=0))
+    cfg = DemoConfig(seed=12, min_clamps=2, max_clamps=2, scene="task", bin_side="left", calibration_poses=6)
+    report, cleanup = run_episode(cfg, tmp_path / "left", skills)
+    assert report.bin_side == "left" and cleanup.T_bin[1, 3] > 0.5
+    placed = [a for a in report.attempts if a.outcome == "placed"]
+    assert placed, [(a.outcome, a.detail[:200]) for a in report.attempts]
+    for frame in cleanup.frames:
+        if "place" in frame["plans"]:
+            assert frame["plans"]["place"][-1][1] > 0.4  # the carry ended over the bin on the left
 
 
 def test_the_demo_scene_keeps_the_bin_and_every_clamp_within_reach() -> None:

@@ -56,3 +56,23 @@ def test_place_demonstrations_end_at_the_drop_pose() -> None:
 def test_minimum_jerk_profile() -> None:
     tau = np.array([0.0, 0.5, 1.0, 2.0])
     np.testing.assert_allclose(teacher.minimum_jerk(tau), [0.0, 0.5, 1.0, 1.0])
+
+
+def test_the_carry_frame_runs_from_the_start_to_the_drop_pose() -> None:
+    for d in teacher.place_demonstrations(teacher.TeacherConfig(n_demos=2, seed=2)):
+        T = d.frames["carry"]
+        np.testing.assert_allclose(T[:3, 3], teacher.drop_pose(d.frames["bin"])[:3, 3], atol=1e-12)
+        start = transform_points(invert_transform(T), d.positions[0])
+        assert start[0] < 0 and start[1] == pytest.approx(0.0, abs=1e-12)  # behind the origin, on the x axis
+        np.testing.assert_allclose(T[:3, 2], [0.0, 0.0, 1.0], atol=1e-12)
+    # the bin on the other side gives the mirror image: in the carry frame, the same start
+    a = np.eye(4)
+    a[:3, 3] = [0.5, 0.2, 0.12]
+    b = a.copy()
+    b[1, 3] = -0.2
+    drop_right, drop_left = np.eye(4), np.eye(4)
+    drop_right[:3, 3] = [0.48, -0.6, 0.11]
+    drop_left[:3, 3] = [0.48, 0.6, 0.11]
+    in_right = transform_points(invert_transform(teacher.carry_frame(a, drop_right)), a[:3, 3])
+    in_left = transform_points(invert_transform(teacher.carry_frame(b, drop_left)), b[:3, 3])
+    np.testing.assert_allclose(in_right, in_left, atol=1e-12)

@@ -1,0 +1,269 @@
+"""The cleanup loop: look, choose a clamp, plan the whole pick and place, act, look again.
+
+What the robot knows comes from the camera (through the calibration, the
+detector and the pose estimator) and from its own joints (the finger opening
+tells it whether it holds something).  The simulator's ground truth is read
+only by :mod:`demo.accounting`, to tell the report what happened.
+
+One attempt (:meth:`Cleanup.attempt`):
+
+1. look from home: detections above ``min_score``, and weaker ones down to
+   ``confirm_score`` when the pose fit confirms them (:func:`plausible`); a
+   detection whose depth points do not fit the clamp model is refused either
+   way;
+2. the target is the clamp nearest the robot base (the arm then never reaches
+   over an unpicked clamp), skipping clamps given up;
+3. the whole pick, lift and place is planned and checked by IK
+   (:func:`demo.planning.plan_cycle`) before the arm moves;
+4. grasp, lift, carry, release; then home, out of the camera's view.
+
+A clamp that was missed is retried differently, never identically: each
+further try of the same clamp (the estimate within :data:`SAME_CLAMP_M`)
+starts from the next entry of :data:`RETRIES`: lower, then the other half
+turn of the hand, then both.  After :data:`MAX_TRIES` tries, or when no plan
+is executable, the clamp is given up.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from datagen import robot
+from datagen.workcell import BIN_WALL
+from demo import accounting, collision, planning
+from demo.accounting import Watch
+from demo.motion import Unreachable, joint_path, segment_times, straight_line
+from demo.records import Attempt
+from demo.world import World
+from pose.records import ObjectPose
+
+SAME_CLAMP_M = 0.02
+"""Estimates this close to an earlier target are the same clamp again (m)."""
+RETRIES = ((0.0, False), (-0.003, False), (0.0, True), (-0.003, True))
+"""Per try of one clamp: (grasp height change m, other half turn of the hand first)."""
+MAX_TRIES = len(RETRIES)
+"""Tries of one clamp before it is given up."""
+GRIPPER_EMPTY = 0.002
+"""Finger opening (m per finger) below which the closed hand holds nothing."""
+ATTEMPT_BUDGET_S = 60.0
+"""Simulated seconds an attempt may take before it counts as a timeout."""
+
+
+@dataclass(frozen=True)
+class LookConfig:
+    """Which detections the robot acts on."""
+
+    min_score: float = 0.5  # detections at or above this score are taken when their pose fits
+    confirm_score: float = 0.2  # ... and down to this one when the fit is also good (a second look)
+    max_residual: float = 0.0025  # RMS distance of the depth points to the fitted clamp surface, m
+    min_inliers: float = 0.68  # fraction of the depth points within 3 mm of the fitted clamp surface
+    min_points: int = 25  # depth points on the object
+    confirm_residual: float = 0.0018  # the stricter residual a weak detection must meet, m
+    confirm_inliers: float = 0.8  # ... and the stricter fraction of points on the surface
+
+
+def fit_summary(pose: ObjectPose) -> dict[str, float]:
+    """How well an estimate's depth points fit the clamp: RMS residual (m), points, fit score (m)."""
+    return {
+        "residual": round(float(pose.residual), 6),
+        "points": float(pose.n_points),
+        "fit_score": round(float(pose.info.get("fit_score", float("nan"))), 6),
+    }
+
+
+def plausible(pose: ObjectPose, cfg: LookConfig) -> bool:
+    """True when a detection's depth points fit the clamp model well enough to act on it."""
+    strong = pose.score >= cfg.min_score
+    residual = cfg.max_residual if strong else cfg.confirm_residual
+    inliers = cfg.min_inliers if strong else cfg.confirm_inliers
+    return pose.n_points >= cfg.min_points and pose.residual <= residual and pose.info["inliers"] >= inliers
+
+
+@dataclass
+class Memory:
+    """What the robot remembers between attempts: its targets and how often it tried each."""
+
+    tried: list[tuple[np.ndarray, int]] = field(default_factory=list)  # (position (3,), tries)
+    given_up: list[np.ndarray] = field(default_factory=list)
+
+    def tries(self, p: np.ndarray) -> int:
+        return max((n for q, n in self.tried if np.linalg.norm(q - p) < SAME_CLAMP_M), default=0)
+
+    def note(self, p: np.ndarray) -> None:
+        n = self.tries(p)
+        self.tried = [(q, k) for q, k in self.tried if np.linalg.norm(q - p) >= SAME_CLAMP_M]
+        self.tried.append((p.copy(), n + 1))
+        if n + 1 >= MAX_TRIES:
+            self.give_up(p)
+
+    def give_up(self, p: np.ndarray) -> None:
+        self.given_up.append(p.copy())
+
+    def abandoned(self, p: np.ndarray) -> bool:
+        return any(np.linalg.norm(g - p) < SAME_CLAMP_M for g in self.given_up)
+
+
+class Cleanup:
+    """Clears the table of one :class:`World` with the learned skills."""
+
+    def __init__(self, world: World, perception: Any, skills: dict[str, Any], planner: str, look: LookConfig) -> None:
+        self.world, self.perception, self.skills = world, perception, skills
+        self.look_cfg = look
+        self.T_bin = world.pose_of("bin")  # the bin's place is part of the workcell, like the rails
+        self.planner = planning.Planner(world.solve_ik, skills, planner, self.T_bin)
+        self.workcell = collision.workcell_boxes(self.T_bin)
+        self.memory = Memory()
+        self.targeted: set[str] = set()  # true clamps aimed at (accounting only)
+        self.frames: list[dict[str, Any]] = []  # per look, for the picture and the recording
+        self.looks: list[dict[str, Any]] = []  # per look, what was seen against the truth (for the report)
+
+    # ------------------------------------------------------------- looking
+    def look(self) -> list[ObjectPose]:
+        """Clamp estimates from one capture at home, refused when their points do not fit a clamp."""
+        capture = self.world.capture()
+        poses, skipped = self.perception.estimate_detailed(capture, self.look_cfg.confirm_score)
+        kept = [p for p in poses if plausible(p, self.look_cfg)]
+        self.looks.append(
+            accounting.look_summary(poses, [plausible(p, self.look_cfg) for p in poses], skipped, self.world)
+        )
+        self.frames.append(
+            {
+                "rgb": capture.rgb,
+                "depth": capture.depth,
+                "K": self.perception.calib.K,
+                "T_base_camera": self.perception.calib.T_base_camera,
+                "poses": kept,
+                "estimated": [p.T_base_object for p in kept],
+                "truth": {n: self.world.pose_of(n) for n in self.world.on_table()},
+                "plans": {},
+                "refused": [p for p in poses if not plausible(p, self.look_cfg)],
+            }
+        )
+        return [
+            p
+            for p in kept
+            if not self.world.over_bin(p.T_base_object[:3, 3], margin=-BIN_WALL)
+            and not self.memory.abandoned(p.T_base_object[:3, 3])
+        ]
+
+    # -------------------------------------------------------------- acting
+    def go_home(self) -> None:
+        """Rise above the bin's rim, then back to the home joints, out of the camera's way."""
+        world = self.world
+        T = world.tcp_pose()
+        if T[2, 3] < planning.SAFE_HEIGHT:
+            rise = straight_line(T, planning.lifted(T, planning.SAFE_HEIGHT - T[2, 3]), 20)
+            try:
+                path = joint_path(world.solve_ik, *rise, world.qpos())
+                world.follow(path, segment_times(path, rise[0], 0.8))
+            except Unreachable:
+                pass  # rare near the edge of the workspace; the joint-space move home starts lower then
+        q0 = world.qpos()
+        path = np.linspace(q0, robot.HOME_QPOS, 50)
+        world.follow(path, segment_times(path, np.zeros((50, 3)), 1.0))
+        world.settle(0.3)
+
+    def execute(self, cycle: planning.Cycle, watch: Watch) -> None:
+        """Grasp, lift, carry and let go, filling the ground-truth snapshots of ``watch`` on the way."""
+        world = self.world
+        world.set_gripper(cycle.grasp.opening)
+        world.follow(cycle.pick.joints, cycle.pick.times)
+        world.settle(0.3)
+        world.set_gripper(robot.FINGER_CLOSED)
+        world.settle(0.6)
+        watch.closed = world.clamp_poses()
+        if self.holding_nothing():
+            world.set_gripper(robot.FINGER_OPEN)
+            world.settle(0.3)
+            return
+        world.follow(cycle.lift.joints, cycle.lift.times)
+        watch.lifted = world.clamp_poses()
+        world.follow(cycle.place.joints, cycle.place.times)
+        world.settle(0.2)
+        watch.tcp_at_release = world.tcp_pose()[:3, 3]
+        watch.at_release = world.clamp_poses()
+        world.set_gripper(robot.FINGER_OPEN)
+        world.settle(1.0)
+
+    def holding_nothing(self) -> bool:
+        """The robot's own sense: the fingers closed all the way."""
+        return bool(np.all(self.world.qpos()[robot.ARM_JOINTS :] < GRIPPER_EMPTY))
+
+    # ------------------------------------------------------------- attempt
+    def choose(self, poses: list[ObjectPose]) -> ObjectPose:
+        """The estimate nearest the robot base."""
+        return min(poses, key=lambda p: float(np.hypot(*p.T_base_object[:2, 3])))
+
+    def attempt(self, target: ObjectPose) -> Attempt:
+        """Plan and execute one pick and place of ``target``; the report's account of it."""
+        world = self.world
+        t_wall, t_sim = time.perf_counter(), world.time
+        p = target.T_base_object[:3, 3]
+        tries = self.memory.tries(p)
+        dz, flip = RETRIES[min(tries, len(RETRIES) - 1)]
+        watch = Watch(world.clamp_poses(), set(world.on_table()))
+        plan_name, detail, failed = "", f"try {tries + 1}" if tries else "", False
+        support_z = float(target.info.get("support_z", p[2]))
+        frame = self.frames[-1]
+        scene = collision.Scene(
+            self.workcell,
+            collision.obstacle_points(frame["depth"], frame["K"], frame["T_base_camera"], target.T_base_object),
+        )
+        try:
+            cycle = self.planner.cycle(
+                target.T_base_object, support_z, world.tcp_pose(), world.qpos(), scene, dz=dz, turn_first=flip
+            )
+        except Unreachable:
+            failed, detail = True, " | ".join(f[:100] for f in self.planner.failures[:16])
+            self.memory.give_up(p)
+        if not failed:
+            plan_name = f"{cycle.grasp.name} {cycle.pick.name} / {cycle.place.name}"
+            self.frames[-1]["plans"] = {"pick": cycle.pick.positions, "place": cycle.place.positions}
+            self.execute(cycle, watch)
+            self.memory.note(p)
+            self.go_home()
+        watch.after = world.clamp_poses()
+        watch.in_bin_after = {n for n in world.clamp_names() if world.in_bin(n)}
+        watch.sim_seconds = world.time - t_sim
+        outcome, name, disturbed = accounting.classify(watch, target.T_base_object, failed, ATTEMPT_BUDGET_S)
+        if name != "none":
+            self.targeted.add(name)
+        err_mm, err_deg = float("nan"), float("nan")
+        if name != "none":
+            err_mm, err_deg = accounting.pose_errors(target.T_base_object, watch.before[name])
+        return Attempt(
+            target=name,
+            category=str(target.category_id),
+            score=round(float(target.score), 3),
+            position_error_mm=round(err_mm, 2),
+            yaw_error_deg=round(err_deg, 2),
+            outcome=outcome,
+            plan=plan_name,
+            detail=detail,
+            disturbed=disturbed,
+            fit=fit_summary(target),
+            seconds=round(world.time - t_sim, 2),
+            wall_seconds=round(time.perf_counter() - t_wall, 2),
+        )
+
+    def run(self, max_attempts: int, progress: bool = False) -> list[Attempt]:
+        """Attempts until nothing is left to try or ``max_attempts`` ran out."""
+        attempts: list[Attempt] = []
+        self.go_home()
+        for _ in range(max_attempts):
+            poses = self.look()
+            if not poses:
+                break
+            attempts.append(self.attempt(self.choose(poses)))
+            if progress:
+                a = attempts[-1]
+                print(
+                    f"demo: attempt {len(attempts)}: {a.target} (score {a.score:.2f}, error "
+                    f"{a.position_error_mm:.1f} mm / {a.yaw_error_deg:.1f} deg, {a.plan or 'no plan'}) -> {a.outcome}",
+                    flush=True,
+                )
+        return attempts

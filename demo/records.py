@@ -1,0 +1,60 @@
+"""The episode's records: plain data for report.json, the printed table and the bench."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+
+@dataclass
+class Attempt:
+    """One pick-and-place attempt, as the report shows it."""
+
+    target: str  # the true clamp nearest the estimate ("none" for a false detection)
+    category: str  # detected class
+    score: float
+    position_error_mm: float  # estimate vs the nearest true clamp
+    yaw_error_deg: float  # modulo the hand's half turn
+    outcome: str  # one of demo.accounting.OUTCOMES
+    plan: str  # which planner or repair moved the arm ("" when nothing was executable)
+    detail: str  # why a plan failed, or which retry this was
+    disturbed: list[str] = field(default_factory=list)
+    fit: dict[str, float] = field(default_factory=dict)  # residual (m), points, fit score of the estimate
+    seconds: float = 0.0  # simulated time of the attempt
+    wall_seconds: float = 0.0
+
+
+@dataclass
+class ClampRecord:
+    """One clamp of the episode (ground truth, for the report only)."""
+
+    name: str
+    category: str
+    distance: float  # from the robot base axis at the start, m
+    reachable: bool  # some grasp of it has an IK solution (decided on its true starting pose)
+    visible: float = 1.0  # visible fraction in the workstation camera at the start (occluded: < 1)
+    placed: bool = False  # in the bin at the end
+    left: str = ""  # why it is still on the table at the end: not_detected | given_up | timeout
+
+
+@dataclass
+class Report:
+    """The results of one episode."""
+
+    seed: int
+    scene: str
+    bin_side: str
+    planner: str
+    clamps: int
+    reachable: int = 0
+    placed: int = 0  # clamps in the bin at the end
+    placed_reachable: int = 0  # ... of those that were reachable
+    attempts: list[Attempt] = field(default_factory=list)
+    clamp_records: list[ClampRecord] = field(default_factory=list)
+    looks: list[dict[str, Any]] = field(default_factory=list)  # per look: estimates against the truth
+    calibration: dict[str, float] = field(default_factory=dict)
+    wall_seconds: float = 0.0
+    sim_seconds: float = 0.0
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
