@@ -15,7 +15,7 @@ WORKERS ?= 2
 EPOCHS  ?= 30
 HELDOUT ?= data/clamps-heldout
 
-.PHONY: setup test lint typecheck unit dataset heldout preview train-detector demo bench
+.PHONY: setup test test-portable lint typecheck unit dataset heldout preview train-detector demo bench bench-demo
 
 setup: $(STAMP)
 
@@ -36,7 +36,7 @@ lint: setup
 	.venv/bin/ruff format --check .
 
 typecheck: setup
-	.venv/bin/mypy geometry datagen detector calibration pose learning demo
+	.venv/bin/mypy common geometry datagen detector calibration pose learning demo
 
 # one BLAS thread per process: the suite's numpy work is small, and threaded
 # OpenBLAS on 2 shared cores slows GMM fits many times over
@@ -44,6 +44,21 @@ unit: setup
 	OPENBLAS_NUM_THREADS=1 $(PY) -m pytest -q
 
 test: lint typecheck unit
+
+# The suite again under other CPUs' numerics, emulated on this one (see README, "Portable results"):
+# PyTorch's own kernels (ATEN_CPU_CAPABILITY), its MKL GEMMs and oneDNN convolutions (which dispatch on
+# the CPU model, not on ATEN_CPU_CAPABILITY), OpenBLAS's kernels, numpy's SIMD loops and lavapipe's
+# vector width.  A test that passes `make test` but fails here depends on bit-exact floats.
+PORTABLE_1 := ATEN_CPU_CAPABILITY=avx2 ONEDNN_MAX_CPU_ISA=AVX2 MKL_ENABLE_INSTRUCTIONS=AVX2 \
+	OPENBLAS_CORETYPE=Haswell LP_NATIVE_VECTOR_WIDTH=512 \
+	NPY_DISABLE_CPU_FEATURES="AVX512F AVX512CD AVX512_SKX AVX512_CLX AVX512_CNL AVX512_ICL AVX512_SPR"
+PORTABLE_2 := ATEN_CPU_CAPABILITY=default ONEDNN_MAX_CPU_ISA=SSE41 MKL_ENABLE_INSTRUCTIONS=SSE4_2 \
+	OPENBLAS_CORETYPE=Sandybridge LP_NATIVE_VECTOR_WIDTH=256 \
+	NPY_DISABLE_CPU_FEATURES="AVX512F AVX512CD AVX512_SKX AVX512_CLX AVX512_CNL AVX512_ICL AVX512_SPR AVX2 FMA3"
+
+test-portable: setup
+	$(PORTABLE_1) OPENBLAS_NUM_THREADS=1 $(PY) -m pytest -q -p no:cacheprovider
+	$(PORTABLE_2) OPENBLAS_NUM_THREADS=1 $(PY) -m pytest -q -p no:cacheprovider
 
 dataset: setup
 	$(PY) -m datagen --out $(DATA) --scenes $(SCENES) --views $(VIEWS) --seed $(SEED) --workers $(WORKERS)
@@ -65,6 +80,13 @@ train-detector: dataset
 
 demo: setup
 	$(PY) -m demo
+
+# the end-to-end benchmark: 200 episodes of the whole task, bin side random (see README)
+EPISODES ?= 200
+BENCH_SEED ?= 2026
+bench-demo: setup
+	$(PY) -m demo bench --episodes $(EPISODES) --seed $(BENCH_SEED) --workers $(WORKERS) --out runs/bench-demo \
+		$$(test -f runs/bench-demo/bench.json && echo --resume)
 
 bench: setup
 	for b in bench/*.py; do $(PY) $$b || exit 1; done
