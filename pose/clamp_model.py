@@ -75,18 +75,28 @@ def clamp_model(n_points: int = 3000, seed: int = 0, min_probability: float = 0.
     pts, faces = trimesh.sample.sample_surface_even(mesh, n_points, seed=seed)
     normals = mesh.face_normals[faces]
     transforms, probs = trimesh.poses.compute_stable_poses(mesh)
+    # trimesh orders the poses with an unstable np.argsort: the clamp's mirror-image sides have equal
+    # probabilities, and numpy's SIMD sorts (AVX-512, AVX2, baseline) leave such ties in different orders,
+    # so the list (and the names) differed between CPUs.  Ties (to 1e-9) go by the down direction instead.
+    rotations = [np.asarray(T[:3, :3], dtype=np.float64) for T in transforms]
+    order = sorted(
+        range(len(rotations)),
+        key=lambda i: (-round(float(probs[i]), 9), *np.round(rotations[i].T @ [0.0, 0.0, -1.0], 6).tolist()),
+    )
     resting = [RestingPose("upright_in_hole", np.eye(3), 0.0, 1.0, in_hole=True)]
-    for T, p in zip(transforms, probs):
+    for i in order:
+        R, p = rotations[i], float(probs[i])
         if p < min_probability:
             continue
-        R = np.asarray(T[:3, :3], dtype=np.float64)
         # keep the origin above (0, 0): only the rotation and the height matter, yaw is searched
         z = float(-(np.asarray(mesh.vertices) @ R.T)[:, 2].min())
-        resting.append(RestingPose(f"table{len(resting)}_{_name(R)}", R, z, float(p)))
+        resting.append(RestingPose(f"table{len(resting)}_{_name(R)}", R, z, p))
+    points = np.asarray(pts, dtype=np.float64)
+    unit = np.asarray(normals, dtype=np.float64)
     return ClampModel(
-        np.asarray(pts, dtype=np.float64),
-        np.asarray(normals, dtype=np.float64),
-        cKDTree(pts),
+        points,
+        unit,
+        cKDTree(points),
         tuple(resting),
         np.asarray(mesh.vertices, dtype=np.float64),
     )

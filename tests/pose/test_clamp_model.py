@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
+import trimesh
 
 from datagen import workcell as wc
+from datagen.assets import mesh_for
 from pose.clamp_model import clamp_model, principal_angle
 
 
@@ -45,3 +48,17 @@ def test_principal_angle() -> None:
     line = np.column_stack([t * np.cos(0.3), t * np.sin(0.3)])
     assert abs(principal_angle(line) - 0.3) < 1e-12
     assert abs(principal_angle(-line[:, ::-1]) - (np.pi / 2 - 0.3)) < 1e-12
+
+
+def test_resting_poses_do_not_depend_on_the_order_of_equal_probabilities(monkeypatch: pytest.MonkeyPatch) -> None:
+    # the mirror-image sides have equal probabilities, which trimesh's unstable argsort left in an order that
+    # depended on numpy's SIMD sort (AVX-512, AVX2, baseline): names and indices differed between CPUs
+    transforms, probs = trimesh.poses.compute_stable_poses(mesh_for("clamp", ()))
+    ref = clamp_model.__wrapped__(100)
+    assert any(abs(a.probability - b.probability) < 1e-12 for a, b in zip(ref.resting, ref.resting[1:]))
+    for perm in (np.arange(len(probs))[::-1], np.random.default_rng(0).permutation(len(probs))):
+        monkeypatch.setattr(trimesh.poses, "compute_stable_poses", lambda mesh, p=perm: (transforms[p], probs[p]))
+        again = clamp_model.__wrapped__(100)
+        assert [r.name for r in again.resting] == [r.name for r in ref.resting]
+        for a, b in zip(again.resting, ref.resting):
+            np.testing.assert_array_equal(a.R, b.R)
