@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from calibration.board import parse_board
+from calibration.bundle import DISTORTION_TERMS
 from calibration.errors import CalibrationError
 from calibration.handeye import ALL_METHODS
 from calibration.io import check_writable, replace_dir_atomic, write_json
@@ -116,6 +117,7 @@ def cmd_intrinsics(args: argparse.Namespace) -> int:
 
 
 def cmd_handeye(args: argparse.Namespace) -> int:
+    from calibration.bundle import BundleConfig
     from calibration.corners import DetectorConfig
     from calibration.pipeline import format_handeye, handeye_overlays, run_handeye_images, run_handeye_samples
     from calibration.refine import RefineConfig
@@ -132,12 +134,16 @@ def cmd_handeye(args: argparse.Namespace) -> int:
             f"--methods: unknown {unknown}; expected a comma-separated subset of {list(ALL_METHODS)}"
         )
     if args.samples:
-        if args.images or args.robot_poses or args.camera or args.refine_intrinsics:
+        if args.images or args.robot_poses or args.camera or args.refine_intrinsics or args.refine_distortion:
             raise CalibrationError("give either --samples, or --images with --robot-poses and --camera, not both")
         run = run_handeye_samples(args.samples, methods=methods, refine_poses_too=args.refine_poses)
     else:
         if args.refine_poses:
             raise CalibrationError("--refine-poses applies to --samples only (images are refined on their corners)")
+        if args.refine_distortion and not args.refine_intrinsics:
+            raise CalibrationError("--refine-distortion applies with --refine-intrinsics only")
+        if not args.reject_sigma >= 0:
+            raise CalibrationError(f"--reject-sigma: expected a number >= 0, got {args.reject_sigma}")
         missing = [f"--{n.replace('_', '-')}" for n in ("images", "robot_poses", "camera") if not getattr(args, n)]
         if missing:
             raise CalibrationError(f"handeye from images needs {', '.join(missing)} (or use --samples samples.json)")
@@ -151,6 +157,11 @@ def cmd_handeye(args: argparse.Namespace) -> int:
             methods=methods,
             detector=DetectorConfig(detector=args.detector),
             progress=not args.quiet,
+            bundle=BundleConfig(
+                intrinsics=args.refine_intrinsics,
+                distortion=args.refine_distortion or "auto",
+                reject_sigma=args.reject_sigma,
+            ),
         )
     write_json(out, run.report, args.overwrite)
     print(format_handeye(run.report))
@@ -237,6 +248,19 @@ def build_parser() -> argparse.ArgumentParser:
         "--refine-intrinsics",
         action="store_true",
         help="also refine fx, fy, cx, cy, k1, k2, p1, p2 with the hand-eye chain (written as camera_refined)",
+    )
+    h.add_argument(
+        "--refine-distortion",
+        choices=["auto", *DISTORTION_TERMS],
+        help="with --refine-intrinsics: the distortion model to fit; auto (default) keeps the coefficients the "
+        "corners need (Bayesian information criterion over none, k1k2, k1k2p1p2 and the model of camera.json)",
+    )
+    h.add_argument(
+        "--reject-sigma",
+        type=float,
+        default=4.5,
+        help="leave out corners whose reprojection error exceeds this many corner-noise sigmas "
+        "(and 0.1 px), and views that lose half their corners; 0 keeps every corner (default 4.5)",
     )
     h.add_argument(
         "--refine-poses",

@@ -20,6 +20,7 @@ from tqdm import tqdm
 
 from calibration.board import Chessboard
 from calibration.board_pose import BoardPose, BoardPoseConfig, board_pose, solve_pnp
+from calibration.bundle import BundleConfig, bundle_adjust
 from calibration.corners import DetectorConfig, detect_corners, list_images, read_image
 from calibration.errors import CalibrationError
 from calibration.handeye import (
@@ -32,7 +33,7 @@ from calibration.handeye import (
 )
 from calibration.intrinsics import MIN_VIEWS, IntrinsicsConfig, IntrinsicsResult, calibrate_intrinsics
 from calibration.io import load_camera, load_robot_poses, load_samples
-from calibration.refine import RefineConfig, RefineResult, project_views, refine_poses, refine_reprojection
+from calibration.refine import RefineConfig, RefineResult, project_views, refine_poses
 from calibration.viz import draw_overlay
 from geometry.transforms import rotation_error_deg
 
@@ -170,9 +171,17 @@ def run_handeye_images(
     detector: DetectorConfig | None = None,
     methods: tuple[str, ...] = ALL_METHODS,
     progress: bool = True,
+    bundle: BundleConfig | None = None,
 ) -> HandEyeRun:
-    """Hand-eye calibration from images, robot poses and intrinsics (see the module docstring of handeye)."""
+    """Hand-eye calibration from images, robot poses and intrinsics (see the module docstring of handeye).
+
+    The closed-form answer is refined by :func:`calibration.bundle.bundle_adjust` over every corner: X and Y,
+    and with ``refine.intrinsics`` the intrinsics and the distortion model too.  ``bundle`` defaults to the
+    robust settings of :class:`BundleConfig` with ``intrinsics``, ``loss`` and ``f_scale_px`` taken from ``refine``.
+    """
     handeye, pose_check, refine = handeye or HandEyeConfig(), pose_check or BoardPoseConfig(), refine or RefineConfig()
+    if bundle is None:
+        bundle = BundleConfig(intrinsics=refine.intrinsics, loss=refine.loss, f_scale_px=refine.f_scale_px)
     files = list_images(images)
     names, T_bg_all = load_robot_poses(robot_poses)
     T_bg_all = pair_images_with_poses(files, names, T_bg_all)
@@ -216,21 +225,39 @@ def run_handeye_images(
     solution = calibrate_hand_eye(g, c_poses, obj, handeye, methods)
     warnings += solution.warnings
     X0, Y0 = solution.T_base_camera, solution.T_gripper_board
-    ref = refine_reprojection(g, corners, obj, K, dist, X0, Y0, refine)
+    ref = bundle_adjust(g, corners, obj, K, dist, X0, Y0, bundle)
     refined = ref.success and ref.rms <= ref.initial_rms + 1e-9
     if refined:
         X, Y = ref.T_base_camera, ref.T_gripper_board
     else:
         warnings.append(f"refinement did not improve the reprojection error ({ref.message}); keeping {solution.best}")
         X, Y = X0, Y0
-    if refined and refine.intrinsics:
+    used_names = [files[i].name for i in used]
+    dropped = ref.dropped_views if refined else []
+    if dropped:
+        warnings.append(
+            "bundle adjustment left out whole views (most of their corners far off the others' model: a wrong "
+            "robot pose or detection?): " + ", ".join(used_names[i] for i in dropped)
+        )
+    if refined and bundle.intrinsics:
         warnings.append(
             "the intrinsics were refined with the hand-eye chain: use camera_refined (K, dist) of this file together "
             "with its T_base_camera, not camera.json"
         )
-    per_view = dict(zip([files[i].name for i in used], ref.per_view_rms.tolist()))
-    for name, e in per_view.items():
+    K_out = ref.K if refined and bundle.intrinsics and ref.K is not None else K
+    d_out = ref.dist if refined and bundle.intrinsics and ref.dist is not None else dist
+    if K_out is not K:
+        # the board poses under the refined intrinsics: the consistency residuals compare like with like
+        c_poses = np.stack([solve_pnp(c, obj, K_out, d_out)[0] for c in corners])
+    per_view = dict(zip(used_names, ref.per_view_rms.tolist()))
+    for i, (name, e) in enumerate(per_view.items()):
         views[name]["reprojection_rms_px"] = e
+        views[name]["corners_rejected"] = int((~ref.inliers[i]).sum())
+        views[name]["left_out_by_bundle_adjustment"] = i in dropped
+        if i in dropped:
+            views[name]["used"] = False
+            views[name]["reason"] = "left out by the bundle adjustment: its corners do not fit the other views"
+    kept = [i for i in range(len(used)) if i not in dropped]
     report = {
         "T_base_camera": X,
         "T_gripper_board": Y,
@@ -238,16 +265,17 @@ def run_handeye_images(
         "refined": refined,
         "methods": _method_table(solution),
         "residuals": {
-            **_residuals(g, c_poses, X, Y, obj),
+            **_residuals(g[kept], c_poses[kept], X, Y, obj),
             "reprojection_rms_px": ref.rms,
             "reprojection_rms_px_before_refinement": ref.initial_rms,
+            "reprojection_rms_px_all_corners": ref.rms_all,
         },
         "refinement": ref.as_dict(),
         "refinement_change": {
             "rotation_deg": rotation_error_deg(X0[:3, :3], X[:3, :3]),
             "translation_mm": float(1000.0 * np.linalg.norm(X0[:3, 3] - X[:3, 3])),
         },
-        "pairs_used": len(used),
+        "pairs_used": len(kept),
         "pairs_total": len(files),
         "views": views,
         "motion": solution.motion,
@@ -255,22 +283,27 @@ def run_handeye_images(
         "board": {"cols": board.cols, "rows": board.rows, "square": board.square},
         "camera": {"K": K, "dist": dist, "image_size": list(det.image_size), "source": str(camera)},
         **(
-            {"camera_refined": {"K": ref.K, "dist": ref.dist, "image_size": list(det.image_size)}}
-            if refined and refine.intrinsics
+            {
+                "camera_refined": {
+                    "K": ref.K,
+                    "dist": ref.dist,
+                    "image_size": list(det.image_size),
+                    "distortion_model": ref.distortion,
+                }
+            }
+            if refined and bundle.intrinsics
             else {}
         ),
         "frames": "T_a_b maps b coordinates into a; base = robot base, camera = OpenCV camera, "
         "gripper = the robot's reported TCP frame, board = first inner corner, z into the board",
     }
-    K_out = ref.K if refined and refine.intrinsics and ref.K is not None else K
-    d_out = ref.dist if refined and refine.intrinsics and ref.dist is not None else dist
     return HandEyeRun(
         report,
         solution,
         ref,
         g,
         c_poses,
-        [files[i].name for i in used],
+        used_names,
         corners,
         [files[i] for i in used],
         K_out,
@@ -362,6 +395,13 @@ def format_handeye(report: dict[str, Any]) -> str:
         f"residual {res['point_mm']:.3f} mm, {res['rotation_deg']:.4f} deg, {res['translation_mm']:.3f} mm"
         + (f", reprojection {res['reprojection_rms_px']:.3f} px" if "reprojection_rms_px" in res else "")
     )
+    ba = report.get("refinement") or {}
+    if report["refined"] and "corners_used" in ba:
+        lines.append(
+            f"bundle adjustment: {ba['corners_used']} of {ba['corners_total']} corners kept, "
+            f"corner noise {ba['noise_px']:.3f} px, distortion {ba['distortion']}"
+            + (f", {len(ba['dropped_views'])} view(s) left out" if ba["dropped_views"] else "")
+        )
     lines.append(f"camera position in base frame: ({X[0, 3]:.4f}, {X[1, 3]:.4f}, {X[2, 3]:.4f}) m")
     for w in report["warnings"]:
         lines.append(f"warning: {w}")

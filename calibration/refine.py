@@ -90,7 +90,8 @@ def project_views(
     return np.asarray(uv, dtype=np.float64).reshape(len(T_cb), len(object_points), 2)
 
 
-def _covariance_sigmas(jac: FloatArray, residuals: FloatArray) -> tuple[FloatArray, FloatArray]:
+def covariance_sigmas(jac: FloatArray, residuals: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """1-sigma (degrees, mm) of the first 6 parameters (a right update of T_base_camera) from a least-squares fit."""
     dof = max(1, residuals.size - jac.shape[1])
     s2 = float(residuals @ residuals) / dof
     try:
@@ -158,7 +159,7 @@ def refine_reprojection(
     r = fun(sol.x)
     K1, d1 = camera(sol.x)
     per_view = np.sqrt(np.mean(r.reshape(len(g), -1) ** 2, axis=1) * 2.0)
-    sig_r, sig_t = _covariance_sigmas(sol.jac, r)
+    sig_r, sig_t = covariance_sigmas(sol.jac, r)
     return RefineResult(
         perturb(T_base_camera, sol.x[:6]),
         perturb(T_gripper_board, sol.x[6:12]),
@@ -208,7 +209,7 @@ def refine_poses(
     sol = least_squares(fun, np.zeros(12), loss=config.loss, f_scale=scale, max_nfev=config.max_nfev, x_scale="jac")
     r = fun(sol.x)
     per_view = np.sqrt(np.mean(r.reshape(len(g), -1, 3) ** 2, axis=1).sum(axis=1))
-    sig_r, sig_t = _covariance_sigmas(sol.jac / 1000.0, r / 1000.0)
+    sig_r, sig_t = covariance_sigmas(sol.jac / 1000.0, r / 1000.0)
     return RefineResult(
         perturb(T_base_camera, sol.x[:6]),
         perturb(T_gripper_board, sol.x[6:]),

@@ -10,9 +10,14 @@ import numpy as np
 import pytest
 
 from calibration import load_handeye
+from calibration.board import Chessboard
+from calibration.board_pose import solve_pnp
+from calibration.bundle import DISTORTION_TERMS
 from calibration.cli import main
-from calibration.handeye import ALL_METHODS
-from calibration.io import write_json
+from calibration.corners import list_images
+from calibration.handeye import ALL_METHODS, consistency
+from calibration.io import load_robot_poses, write_json
+from calibration.pipeline import detect_all
 from geometry.transforms import invert_transform, rotation_error_deg
 from tests.calibration.conftest import N_POSES, SimCapture
 
@@ -108,6 +113,60 @@ def test_refine_intrinsics_writes_camera_refined(
     assert abs(K[0, 0] - sim_capture.config.camera.K()[0, 0]) < 3.0
     assert any("camera_refined" in w for w in report["warnings"])
     assert not (tmp_path / "he_viz").exists()
+    # the bundle adjustment's bookkeeping, added beside the refinement's fields
+    ba = report["refinement"]
+    assert report["camera_refined"]["distortion_model"] == ba["distortion"] and ba["distortion"] in DISTORTION_TERMS
+    assert set(ba["bic"]) == {"none", "k1k2", "k1k2p1p2"} and ba["dropped_views"] == []
+    total = N_POSES * 54
+    assert ba["corners_total"] == total and total - 5 <= ba["corners_used"] <= total  # 431 kept on this capture
+    assert sum(v["corners_rejected"] for v in report["views"].values()) == total - ba["corners_used"]
+    assert 0.03 < ba["noise_px"] < 0.1 and report["residuals"]["reprojection_rms_px"] < 0.2
+    # the consistency residuals are those of the board poses under the refined intrinsics, not camera.json's
+    det = detect_all(list_images(sim_capture.out / "images"), Chessboard(9, 6, 0.03), progress=False)
+    obj = Chessboard(9, 6, 0.03).object_points()
+    dist = np.asarray(report["camera_refined"]["dist"])
+    c = np.stack([solve_pnp(det.corners[f.name], obj, K, dist)[0] for f in det.files])  # type: ignore[arg-type]
+    g = load_robot_poses(sim_capture.out / "robot_poses.json")[1]
+    X, Y = np.asarray(report["T_base_camera"]), np.asarray(report["T_gripper_board"])
+    point, rot, trans = consistency(g, c, X, Y, obj)
+    res = report["residuals"]
+    assert abs(point - res["point_mm"]) < 1e-6 and abs(rot - res["rotation_deg"]) < 1e-6
+    assert abs(trans - res["translation_mm"]) < 1e-6
+
+
+def test_refine_intrinsics_with_a_named_distortion_model_and_every_corner(
+    sim_capture: SimCapture, calibrated: dict[str, Path], tmp_path: Path
+) -> None:
+    out = tmp_path / "he.json"
+    args = ["handeye", "--images", str(sim_capture.out / "images"), "--camera", str(calibrated["camera"])]
+    args += ["--robot-poses", str(sim_capture.out / "robot_poses.json"), "--out", str(out), "--no-viz", "--quiet"]
+    assert main([*args, "--refine-intrinsics", "--refine-distortion", "k1k2p1p2", "--reject-sigma", "0"]) == 0
+    report = json.loads(out.read_text())
+    ba = report["refinement"]
+    assert ba["distortion"] == "k1k2p1p2" and ba["bic"] == {} and ba["corners_used"] == ba["corners_total"]
+    assert report["camera_refined"]["distortion_model"] == "k1k2p1p2"
+    assert np.all(np.asarray(report["camera_refined"]["dist"])[:4] != 0.0)
+
+
+def test_a_view_with_a_wrong_robot_pose_is_left_out(
+    sim_capture: SimCapture, calibrated: dict[str, Path], tmp_path: Path
+) -> None:
+    poses = json.loads((sim_capture.out / "robot_poses.json").read_text())
+    poses["poses"][3]["T_base_gripper"][0][3] += 0.02  # the robot reported 20 mm off for one image
+    bad = write_json(tmp_path / "poses.json", poses)
+    out = tmp_path / "he.json"
+    args = ["handeye", "--images", str(sim_capture.out / "images"), "--camera", str(calibrated["camera"])]
+    args += ["--robot-poses", str(bad), "--out", str(out), "--refine-intrinsics", "--no-viz", "--quiet"]
+    assert main(args) == 0
+    report = json.loads(out.read_text())
+    view = report["views"]["003.png"]
+    assert view["left_out_by_bundle_adjustment"] and not view["used"] and view["corners_rejected"] == 54
+    assert report["refinement"]["dropped_views"] == [3] and report["pairs_used"] == N_POSES - 1
+    assert any("left out whole views" in w and "003.png" in w for w in report["warnings"])
+    # measured 0.008 deg, 0.17 mm (the closed-form methods, which used the view: 0.06 deg, 6 mm residual)
+    rot, trans = errors(np.asarray(report["T_base_camera"]), sim_capture.T_base_camera)
+    assert rot < 0.05 and trans < 0.5
+    assert report["residuals"]["point_mm"] < 1.0  # over the kept views; with the bad one: 7 mm
 
 
 # ---------------------------------------------------------------- bad input
@@ -189,3 +248,10 @@ def test_handeye_argument_errors(tmp_path: Path, capsys: pytest.CaptureFixture[s
         ["handeye", "--samples", "x.json", "--methods", "TSAI,FOO", "--out", str(tmp_path / "h.json")], capsys
     )
     assert "FOO" in err
+    images = ["handeye", "--images", str(tmp_path), "--robot-poses", "p.json", "--camera", "c.json"]
+    err = bad_input([*images, "--refine-distortion", "none", "--out", str(tmp_path / "h.json")], capsys)
+    assert "--refine-distortion" in err and "--refine-intrinsics" in err
+    err = bad_input([*images, "--reject-sigma", "-1", "--out", str(tmp_path / "h.json")], capsys)
+    assert "--reject-sigma" in err
+    err = bad_input(["handeye", "--samples", "x.json", "--refine-distortion", "none", "--out", "h.json"], capsys)
+    assert "either --samples" in err
