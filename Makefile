@@ -19,11 +19,11 @@ HELDOUT ?= data/clamps-heldout
 
 setup: $(STAMP)
 
-$(STAMP): requirements.txt scripts/setup_system.sh scripts/check_render.py
+$(STAMP): requirements.txt requirements-dev.txt scripts/setup_system.sh scripts/check_render.py
 	bash scripts/setup_system.sh
 	test -x $(PY) || python3 -m venv .venv
 	$(PIP) install -q --upgrade pip
-	$(PIP) install -q -r requirements.txt
+	$(PIP) install -q -r requirements.txt -r requirements-dev.txt
 	# sapien depends on opencv-python (GUI build); both ship the cv2 package.
 	# Keep only the headless build so `import cv2` never needs an X server.
 	$(PIP) uninstall -y -q opencv-python 2>/dev/null || true
@@ -36,7 +36,7 @@ lint: setup
 	.venv/bin/ruff format --check .
 
 typecheck: setup
-	.venv/bin/mypy common geometry datagen detector calibration pose learning demo
+	.venv/bin/mypy common geometry sim datagen detector calibration pose learning demo
 
 # one BLAS thread per process: the suite's numpy work is small, and threaded
 # OpenBLAS on 2 shared cores slows GMM fits many times over

@@ -11,7 +11,7 @@ base
     The robot base frame = the world frame (z up).
 gripper
     The frame whose pose the robot reports for each image: in the simulated
-    workcell the TCP link ``panda_grasptarget`` (``datagen.robot.TCP_LINK``).
+    workcell the TCP link ``panda_grasptarget`` (``sim.robot.TCP_LINK``).
 camera
     The OpenCV camera frame of the workstation camera (x right, y down, z forward).
 board
@@ -49,7 +49,7 @@ capture      ``capture-sim``: images, robot_poses.json and ground_truth.json.
 cli          the ``python -m calibration`` subcommands.
 
 This package owns only calibration.  It reads the workcell and robot from
-``datagen`` (never redefines them) and all rotation/camera maths from
+``sim`` (never redefines them) and all rotation/camera maths from
 ``geometry``; it must not touch other packages' files or outputs.
 """
 

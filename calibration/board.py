@@ -22,8 +22,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from calibration.errors import CalibrationError
-
-FloatArray = NDArray[np.float64]
+from common.types import FloatArray
 
 
 @dataclass(frozen=True)

@@ -18,12 +18,10 @@ from typing import Any
 
 import cv2
 import numpy as np
-from numpy.typing import NDArray
 
 from calibration.errors import CalibrationError
+from common.types import FloatArray
 from geometry.transforms import rotation_error_deg, transform_from
-
-FloatArray = NDArray[np.float64]
 
 
 @dataclass(frozen=True)

@@ -58,15 +58,12 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 from scipy.optimize import OptimizeResult, least_squares
 
 from calibration.errors import CalibrationError
 from calibration.refine import RefineResult, covariance_sigmas, perturb, project_views
+from common.types import BoolArray, FloatArray
 from geometry.quaternions import angle_between, quaternion_from_matrix
-
-FloatArray = NDArray[np.float64]
-BoolArray = NDArray[np.bool_]
 
 DISTORTION_TERMS: dict[str, tuple[int, ...]] = {
     "none": (),

@@ -17,7 +17,6 @@ noise (``noise_std`` grey levels out of 255).
 from __future__ import annotations
 
 import shutil
-import tempfile
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -30,13 +29,13 @@ from tqdm import tqdm
 from calibration.board import Chessboard
 from calibration.errors import CalibrationError
 from calibration.handeye import motion_summary
-from calibration.io import replace_dir_atomic, write_json
+from calibration.io import write_json
 from calibration.poses import PlateConfig, PoseConfig, PoseSampler
 from calibration.render import CaptureScene, RenderConfig
-from datagen import robot as rb
-from datagen.workcell import CameraModel
-
-FloatArray = NDArray[np.float64]
+from common.files import check_writable, replace_dir, temporary_dir_beside
+from common.types import FloatArray
+from sim import robot as rb
+from sim.workcell import CameraModel
 
 
 @dataclass(frozen=True)
@@ -123,11 +122,8 @@ def simulate(config: CaptureConfig, scene: CaptureScene | None = None, progress:
 
 def write_capture(capture: Capture, config: CaptureConfig, out: Path, overwrite: bool = False) -> Path:
     """Write images, robot_poses.json and ground_truth.json into ``out`` atomically (as a whole directory)."""
-    out = Path(out)
-    if out.exists() and not overwrite:
-        raise CalibrationError(f"output {out} already exists; pass --overwrite to replace it")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent))
+    out = check_writable(out, overwrite)
+    tmp = temporary_dir_beside(out)
     try:
         (tmp / "images").mkdir()
         names = []
@@ -164,7 +160,7 @@ def write_capture(capture: Capture, config: CaptureConfig, out: Path, overwrite:
                 "stats": capture.stats,
             },
         )
-        replace_dir_atomic(tmp, out, overwrite)
+        replace_dir(tmp, out, overwrite)
     finally:
         if tmp.exists():
             shutil.rmtree(tmp, ignore_errors=True)

@@ -13,7 +13,6 @@ import argparse
 import os
 import shutil
 import sys
-import tempfile
 from collections.abc import Sequence
 from dataclasses import replace
 from pathlib import Path
@@ -24,7 +23,8 @@ from calibration.board import parse_board
 from calibration.bundle import DISTORTION_TERMS
 from calibration.errors import CalibrationError
 from calibration.handeye import ALL_METHODS
-from calibration.io import check_writable, replace_dir_atomic, write_json
+from calibration.io import write_json
+from common.files import check_writable, replace_dir, temporary_dir_beside
 
 EXIT_BAD_INPUT = 2
 
@@ -38,11 +38,10 @@ def _viz_dir(args: argparse.Namespace) -> Path | None:
 
 def _write_viz_dir(viz: Path, overwrite: bool, fill: object) -> None:
     """Build the picture directory under a temporary name and move it into place."""
-    viz.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{viz.name}.", suffix=".tmp", dir=viz.parent))
+    tmp = temporary_dir_beside(viz)
     try:
         fill(tmp)  # type: ignore[operator]
-        replace_dir_atomic(tmp, viz, overwrite)
+        replace_dir(tmp, viz, overwrite)
     finally:
         if tmp.exists():
             shutil.rmtree(tmp, ignore_errors=True)

@@ -30,8 +30,8 @@ from numpy.typing import NDArray
 
 from calibration.board import Chessboard
 from calibration.errors import CalibrationError
+from common.types import FloatArray
 
-FloatArray = NDArray[np.float64]
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp")
 """File name endings treated as images when a directory is given."""
 

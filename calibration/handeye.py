@@ -52,13 +52,11 @@ from typing import Any
 
 import cv2
 import numpy as np
-from numpy.typing import NDArray
 
 from calibration.errors import CalibrationError
+from common.types import FloatArray
 from geometry.quaternions import log, matrix_from_quaternion, mean, quaternion_from_matrix
 from geometry.transforms import invert_transform, rotation_error_deg, transform_from
-
-FloatArray = NDArray[np.float64]
 
 HAND_EYE_METHODS = {
     "TSAI": cv2.CALIB_HAND_EYE_TSAI,

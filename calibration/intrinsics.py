@@ -19,8 +19,7 @@ from numpy.typing import NDArray
 
 from calibration.board import Chessboard
 from calibration.errors import CalibrationError
-
-FloatArray = NDArray[np.float64]
+from common.types import FloatArray
 
 DISTORTION_MODELS = {
     "none": cv2.CALIB_FIX_K1 | cv2.CALIB_FIX_K2 | cv2.CALIB_FIX_K3 | cv2.CALIB_ZERO_TANGENT_DIST,

@@ -25,54 +25,22 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
-import tempfile
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
 from calibration.errors import CalibrationError
+from common.files import write_json_atomic
+from common.types import FloatArray
 from geometry.camera import check_intrinsics
 from geometry.transforms import check_transform
 
-FloatArray = NDArray[np.float64]
 RIGID_TOLERANCE = 1e-3
 """Largest accepted ``|R^T R - I|`` entry and ``|det R - 1|`` for matrices read from files (6-digit exports pass)."""
 
 
 # ------------------------------------------------------------------ writing
-def check_writable(path: str | os.PathLike[str], overwrite: bool, what: str = "output") -> Path:
-    """Fail early, before any work, when ``path`` exists and ``overwrite`` is False."""
-    p = Path(path)
-    if p.exists() and not overwrite:
-        raise CalibrationError(f"{what} {p} already exists; pass --overwrite to replace it")
-    if p.parent != Path("") and p.parent.exists() and not p.parent.is_dir():
-        raise CalibrationError(f"{what} {p}: parent {p.parent} is not a directory")
-    return p
-
-
-def write_atomic(path: str | os.PathLike[str], write: Callable[[Path], None], overwrite: bool = False) -> Path:
-    """Create ``path`` by calling ``write(tmp_path)`` and renaming the result into place.
-
-    The temporary file lives in the destination directory (same file system,
-    so the rename is atomic); it is removed if ``write`` raises.
-    """
-    p = check_writable(path, overwrite)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent)
-    os.close(fd)
-    try:
-        write(Path(tmp))
-        os.replace(tmp, p)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-    return p
-
-
 def to_jsonable(obj: Any) -> Any:
     """numpy arrays and scalars -> lists and Python numbers, recursively."""
     if isinstance(obj, dict):
@@ -89,26 +57,8 @@ def to_jsonable(obj: Any) -> Any:
 
 
 def write_json(path: str | os.PathLike[str], data: Any, overwrite: bool = False) -> Path:
-    """Write ``data`` as indented JSON, atomically."""
-    text = json.dumps(to_jsonable(data), indent=2) + "\n"
-
-    def _write(tmp: Path) -> None:
-        tmp.write_text(text)
-
-    return write_atomic(path, _write, overwrite)
-
-
-def replace_dir_atomic(src: Path, dst: Path, overwrite: bool) -> None:
-    """Move a finished directory ``src`` to ``dst``; an existing ``dst`` is only replaced with ``overwrite``."""
-    if dst.exists():
-        if not overwrite:
-            raise CalibrationError(f"output {dst} already exists; pass --overwrite to replace it")
-        old = dst.with_name(f".{dst.name}.old-{os.getpid()}")
-        os.replace(dst, old)
-        os.replace(src, dst)
-        shutil.rmtree(old, ignore_errors=True)
-    else:
-        os.replace(src, dst)
+    """Write ``data`` (numpy arrays and scalars allowed) as indented JSON, atomically; refuse an existing file."""
+    return write_json_atomic(path, to_jsonable(data), indent=2, overwrite=overwrite)
 
 
 # ------------------------------------------------------------------ reading

@@ -35,9 +35,8 @@ from calibration.intrinsics import MIN_VIEWS, IntrinsicsConfig, IntrinsicsResult
 from calibration.io import load_camera, load_robot_poses, load_samples
 from calibration.refine import RefineConfig, RefineResult, project_views, refine_poses
 from calibration.viz import draw_overlay
+from common.types import FloatArray
 from geometry.transforms import rotation_error_deg
-
-FloatArray = NDArray[np.float64]
 
 
 @dataclass

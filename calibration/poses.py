@@ -26,11 +26,9 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
 
 from calibration.board import Chessboard
-from datagen import robot as rb
-from datagen import workcell as wc
+from common.types import FloatArray
 from geometry.camera import backproject, project
 from geometry.transforms import (
     invert_transform,
@@ -39,8 +37,9 @@ from geometry.transforms import (
     transform_from,
     transform_points,
 )
+from sim import robot as rb
+from sim import workcell as wc
 
-FloatArray = NDArray[np.float64]
 IkSolver = Callable[[FloatArray, FloatArray], tuple[FloatArray, bool]]
 """``(T_base_tcp (4, 4), q_init (9,)) -> (qpos (9,), converged)``."""
 

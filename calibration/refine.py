@@ -20,13 +20,11 @@ from typing import Any
 
 import cv2
 import numpy as np
-from numpy.typing import NDArray
 from scipy.optimize import least_squares
 
+from common.types import FloatArray
 from geometry.quaternions import exp, matrix_from_quaternion
 from geometry.transforms import invert_transform, transform_from
-
-FloatArray = NDArray[np.float64]
 
 
 @dataclass(frozen=True)

@@ -1,8 +1,8 @@
 """The SAPIEN scene of a simulated calibration capture.
 
-The workcell (table, rails, light) comes from ``datagen``'s scene description
-and renderer helpers, the Panda from ``datagen.robot``, the fixed
-workstation camera from ``datagen.workcell``.  Added here: the chessboard
+The workcell (table, rails, light) comes from ``sim``'s scene records
+and renderer helpers, the Panda from ``sim.robot``, the fixed
+workstation camera from ``sim.workcell``.  Added here: the chessboard
 plate, built from boxes (a white plate, black squares whose faces lie exactly
 in the board plane, a stem for the fingers), a kinematic body that rides on
 the TCP link.
@@ -26,11 +26,10 @@ from numpy.typing import NDArray
 
 from calibration.board import Chessboard
 from calibration.poses import PlateConfig, T_gripper_board, finger_qpos, plate_extent
-from datagen import robot as rb
-from datagen.vulkan import configure_vulkan
-from datagen.workcell import CameraModel, workstation_camera_pose
-
-FloatArray = NDArray[np.float64]
+from common.types import FloatArray
+from sim import robot as rb
+from sim.vulkan import configure_vulkan
+from sim.workcell import CameraModel, workstation_camera_pose
 
 PLATE_WHITE = (0.92, 0.92, 0.92, 1.0)
 """Linear RGBA of the plate and the white squares."""
@@ -99,8 +98,9 @@ class CaptureScene:
         configure_vulkan()
         import sapien
 
-        from datagen.render_sapien import MaterialCache, add_camera, add_lighting, add_object
-        from datagen.scene import Lighting, workcell_objects
+        from sim.records import Lighting
+        from sim.render_sapien import MaterialCache, add_camera, add_lighting, add_object
+        from sim.sampling import workcell_objects
 
         self.board, self.plate, self.model, self.config = board, plate, camera, config
         self.T_world_camera = workstation_camera_pose() if T_world_camera is None else np.asarray(T_world_camera)
@@ -131,7 +131,7 @@ class CaptureScene:
         return int(self.plate_actor.per_scene_id)
 
     def ik(self, T_base_tcp: FloatArray, q_init: FloatArray) -> tuple[FloatArray, bool]:
-        """Inverse kinematics of the TCP (see ``datagen.robot.solve_ik``)."""
+        """Inverse kinematics of the TCP (see ``sim.robot.solve_ik``)."""
         return rb.solve_ik(self.robot, T_base_tcp, q_init, model=self.ik_model)
 
     def set_qpos(self, qpos: FloatArray) -> FloatArray:
@@ -141,7 +141,7 @@ class CaptureScene:
 
     def render(self) -> tuple[NDArray[np.uint8], NDArray[np.int64]]:
         """RGB image (H, W, 3) uint8 at the output size and entity ids (sH, sW) at the rendered size."""
-        from datagen.render_sapien import read_entity_ids, read_rgb
+        from sim.render_sapien import read_entity_ids, read_rgb
 
         self.scene.update_render()
         self.camera.take_picture()

@@ -12,8 +12,6 @@ robot's TCP frames.
 
 from __future__ import annotations
 
-import os
-import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -21,10 +19,11 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from calibration.io import write_atomic
+from common.files import write_bytes_atomic
+from common.recording import rerun_recording
+from common.types import FloatArray
 from geometry.transforms import transform_points
 
-FloatArray = NDArray[np.float64]
 GREEN, RED, ORANGE = (60, 200, 60), (40, 40, 230), (0, 140, 255)  # BGR
 
 
@@ -54,13 +53,10 @@ def draw_overlay(
 def write_png(path: Path, image: NDArray[np.uint8]) -> None:
     """Write a BGR image as PNG, atomically (replacing an older overlay of the same run)."""
 
-    def _write(tmp: Path) -> None:
-        ok, buf = cv2.imencode(".png", image)
-        if not ok:
-            raise OSError(f"cannot encode {path}")
-        tmp.write_bytes(buf.tobytes())
-
-    write_atomic(path, _write, overwrite=True)
+    ok, buf = cv2.imencode(".png", image)
+    if not ok:
+        raise ValueError(f"cannot encode an image of shape {image.shape} as PNG for {path}")
+    write_bytes_atomic(path, buf.tobytes())
 
 
 def _axes(rec: object, path: str, T: FloatArray, length: float) -> None:
@@ -98,14 +94,7 @@ def write_recording(
     """
     import rerun as rr
 
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
-        rec = rr.RecordingStream("tidybot_calibration")
-        rec.save(tmp)
-        rec.log("base", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+    with rerun_recording(path, "tidybot_calibration", root="base") as rec:
         _axes(rec, "base/origin", np.eye(4), 0.2)
         rec.log(
             "base/camera",
@@ -134,9 +123,3 @@ def write_recording(
                 )
             if names is not None:
                 rec.log("view_name", rr.TextLog(str(names[i])))
-        rec.flush()
-        rec.disconnect()
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)

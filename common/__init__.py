@@ -2,8 +2,15 @@
 
 Modules
 -------
+types       array aliases for type hints (FloatArray, BoolArray, IntArray)
+files       atomic writes (one temp-name pattern, fsync, plain permissions), check_writable,
+            folders replaced whole, leftovers of killed writers removed
+images      PNG encoding, atomic PNG writes, RGB and depth-PNG reading (RGB everywhere)
+recording   rerun recordings saved atomically; the workstation camera's view logged one way
 scaleout    run independent jobs on a local process pool or a Ray cluster, surviving dead workers
 
-It owns no robotics, no file formats and no world facts; it must not import
-any other package of the toolkit.
+It owns no robotics, no file formats and no world facts.  Layers: ``types``,
+``files``, ``images`` and ``scaleout`` import nothing of the toolkit (every
+package, ``geometry`` included, may import them); ``recording`` also uses
+``geometry`` for the back-projection of depth.
 """

@@ -8,13 +8,13 @@ Frames and units
 - Quaternions are scalar-first (w, x, y, z) like SAPIEN's ``Pose``; poses are
   stored as 4x4 matrices ``T_world_<frame>``.
 - Cameras follow OpenCV (x right, y down, z forward); ``K`` uses the
-  pixel-centre convention.  All SAPIEN/OpenGL conversions live in
-  :mod:`datagen.render_sapien`; all maths in :mod:`geometry`.
+  pixel-centre convention.  The world itself (workcell, robot, assets, scene
+  sampling, physics, rendering) is :mod:`sim`'s.
 
 Pipeline (plain data between the steps)
 ---------------------------------------
-``scene.sample_scene`` (SceneSpec: objects, lights, views, robot joints; PhysX
-settles loose objects) -> a renderer (``render_sapien.SapienRenderer``: RGB,
+``sim.sampling.sample_scene`` (SceneSpec: objects, lights, views, robot joints;
+PhysX settles loose objects) -> a renderer (``sim.render_sapien.SapienRenderer``: RGB,
 depth, per-pixel object index) -> ``labels.view_annotations`` (RLE masks,
 tight boxes, visibility) -> ``generate`` (atomic files, shards, resume, merge).
 
@@ -36,6 +36,7 @@ COCO ``images[]`` carry ``id``, ``file_name`` (relative to OUT), ``width``,
 ``T_world_object`` (4x4), ``visib_fract`` and ``object_name``.  Categories:
 1 ``clamp_on_rail`` (peg in a rail hole), 2 ``clamp_off_rail``.
 
-Owns: the workcell model (``workcell``, ``robot``), assets, scene sampling,
-rendering and the dataset files.  Must not: train, detect or estimate poses.
+Owns: turning simulated scenes into the dataset (labels, files, shards, resume,
+merge, previews, recordings).  Must not: define facts about the world (those are
+:mod:`sim`'s), train, detect or estimate poses.
 """

@@ -6,11 +6,12 @@ import argparse
 import sys
 from pathlib import Path
 
-from datagen.config import GenConfig, ViewConfig
+from datagen.config import GenConfig
 from datagen.generate import RENDERERS, DatasetError, generate
-from datagen.render_pyrender import PyrenderUnavailable
-from datagen.vulkan import RenderDeviceError
-from datagen.workcell import CameraModel
+from sim.render_pyrender import PyrenderUnavailable
+from sim.sampling import ViewConfig
+from sim.vulkan import RenderDeviceError
+from sim.workcell import CameraModel
 
 
 def _splits(text: str) -> tuple[float, float, float]:

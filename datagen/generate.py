@@ -28,12 +28,14 @@ from typing import Any, Protocol
 import numpy as np
 from tqdm import tqdm
 
+from common.files import remove_stale_temporaries, write_bytes_atomic, write_json_atomic
+from common.images import encode_png
 from datagen.config import SPLIT_NAMES, GenConfig
-from datagen.depth_noise import apply_depth_noise
-from datagen.io import encode_png, remove_stale_temporaries, write_bytes_atomic, write_json_atomic
 from datagen.labels import view_annotations
-from datagen.render_sapien import Frame
-from datagen.scene import CATEGORIES, SceneSpec, sample_scene
+from sim.depth_noise import apply_depth_noise
+from sim.records import CATEGORIES, SceneSpec
+from sim.render_sapien import Frame
+from sim.sampling import sample_scene
 
 FORMAT_VERSION = 1
 PARTS = ".parts"
@@ -90,11 +92,11 @@ class Renderer(Protocol):
 def make_renderer(cfg: GenConfig) -> Renderer:
     """The renderer named by ``cfg.renderer`` for this process."""
     if cfg.renderer == "sapien":
-        from datagen.render_sapien import SapienRenderer
+        from sim.render_sapien import SapienRenderer
 
         return SapienRenderer(cfg.view.camera)
     if cfg.renderer == "pyrender":
-        from datagen.render_pyrender import PyrenderRenderer
+        from sim.render_pyrender import PyrenderRenderer
 
         return PyrenderRenderer(cfg.view.camera)
     raise DatasetError(f"unknown renderer {cfg.renderer!r}; expected sapien or pyrender")

@@ -14,11 +14,11 @@ import cv2
 import numpy as np
 from pycocotools import mask as mask_utils
 
-from datagen.assets import mesh_for
 from datagen.config import LabelConfig
-from datagen.scene import CATEGORIES, ObjectSpec, View
 from geometry.camera import project
 from geometry.transforms import invert_transform, transform_points
+from sim.assets import mesh_for
+from sim.records import CATEGORIES, ObjectSpec, View
 
 CATEGORY_ID = {c["name"]: c["id"] for c in CATEGORIES}
 

@@ -8,7 +8,8 @@ import cv2
 import numpy as np
 from pycocotools import mask as mask_utils
 
-from datagen.io import read_rgb, read_split, write_png_atomic
+from common.images import read_rgb, write_png_atomic
+from datagen.io import read_split
 
 COLORS = {1: (255, 140, 0), 2: (0, 200, 255)}
 """Drawing colour (RGB) per category id; others get white."""

@@ -41,11 +41,9 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
+from common.types import FloatArray
 from geometry.transforms import wrap_angle
-
-FloatArray = NDArray[np.float64]
 
 OUTCOMES = (
     "placed",

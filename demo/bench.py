@@ -35,13 +35,13 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from datagen import workcell as wc
-from datagen.io import write_json_atomic
+from common.files import write_json_atomic
 from demo.accounting import OUTCOMES
 from demo.pipeline import DemoConfig, run_episode
 from demo.planning import PLANNERS
 from demo.skills import Skills, load_skills, teach
 from demo.teacher import TeacherConfig
+from sim import workcell as wc
 
 FORMAT_VERSION = 1
 BIN_CHOICES = (*wc.BIN_SIDES, "random")

@@ -32,14 +32,14 @@ from typing import Any
 
 import numpy as np
 
-from datagen import robot
-from datagen.workcell import BIN_WALL
 from demo import accounting, collision, planning
 from demo.accounting import Watch
 from demo.motion import Unreachable, joint_path, segment_times, straight_line
 from demo.records import Attempt
-from demo.world import World
 from pose.records import ObjectPose
+from sim import robot
+from sim.workcell import BIN_WALL
+from sim.world import World
 
 SAME_CLAMP_M = 0.02
 """Estimates this close to an earlier target are the same clamp again (m)."""

@@ -21,15 +21,13 @@ import functools
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
-from datagen import assets, robot
-from datagen import workcell as wc
+from common.types import FloatArray
 from geometry.camera import depth_to_points
 from geometry.transforms import invert_transform, transform_points
-
-FloatArray = NDArray[np.float64]
+from sim import assets, robot
+from sim import workcell as wc
 
 CHECKED_LINKS = ("panda_link5", "panda_link6", "panda_link7", "panda_hand", *robot.FINGER_LINKS)
 """The links that come near the table; the upper arm stays well above everything on it."""

@@ -20,9 +20,9 @@ import numpy as np
 
 from calibration import load_handeye
 from calibration.cli import main as calibration_cli
-from datagen.io import write_json_atomic
-from demo.world import Capture
+from common.files import write_json_atomic
 from geometry.transforms import invert_transform, rotation_error_deg, transform_points
+from sim.world import Capture
 
 
 @dataclass(frozen=True)

@@ -28,16 +28,16 @@ from pathlib import Path
 
 import numpy as np
 
-from datagen import workcell as wc
-from datagen.config import SceneConfig, ViewConfig
-from datagen.io import write_json_atomic
-from datagen.scene import CATEGORIES, SceneSpec, sample_scene
+from common.files import write_json_atomic
 from demo import planning, teacher
 from demo.cleanup import Cleanup, LookConfig
 from demo.records import ClampRecord, Report
 from demo.skills import Skills, load_skills, teach
-from demo.world import World
 from pose.support import known_support_height
+from sim import workcell as wc
+from sim.records import CATEGORIES, SceneSpec
+from sim.sampling import SceneConfig, ViewConfig, sample_scene
+from sim.world import World
 
 CATEGORY_NAME: dict[int, str] = {c["id"]: c["name"] for c in CATEGORIES}
 SCENES = ("demo", "task")
@@ -53,7 +53,7 @@ class DemoConfig:
     min_clamps: int = 5  # clamps on the table, at least
     max_clamps: int = 7  # ... at most
     scene: str = "demo"  # one of SCENES
-    bin_side: str = "right"  # for scene "task": one of datagen.workcell.BIN_SIDES
+    bin_side: str = "right"  # for scene "task": one of sim.workcell.BIN_SIDES
     planner: str = "via"  # one of demo.planning.PLANNERS
     reach: float = 0.75  # scene "demo": drawn until every clamp lies within this distance of the robot base, m
     bin_reach: float = 0.78  # ... and the bin's centre within this one

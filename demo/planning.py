@@ -38,10 +38,8 @@ from collections.abc import Iterator
 from dataclasses import dataclass, replace
 
 import numpy as np
-from numpy.typing import NDArray
 
-from datagen import robot
-from datagen import workcell as wc
+from common.types import FloatArray
 from demo import teacher
 from demo.collision import Box, Scene, clamp_box, first_collision
 from demo.motion import IK, Unreachable, joint_path, segment_times, straight_line
@@ -49,8 +47,8 @@ from geometry.quaternions import exp_at, matrix_from_quaternion, quaternion_from
 from geometry.transforms import invert_transform, rotation_about_axis, rotation_about_z, yaw_of
 from learning.skill import Skill
 from pose.grasp import FINGERTIP_REACH, HOME_TCP_YAW, PAD_HALF_WIDTH, finger_opening, grasp_of_transform
-
-FloatArray = NDArray[np.float64]
+from sim import robot
+from sim import workcell as wc
 
 PLANNERS = ("via", "vanilla")
 """The planners of :class:`Planner`; see the module docstring."""

@@ -8,8 +8,8 @@ from typing import Any
 import cv2
 import numpy as np
 
-from datagen.io import write_png_atomic
-from datagen.recording import log_camera_view, recording
+from common.images import write_png_atomic
+from common.recording import log_camera_view, rerun_recording
 from demo.records import Report
 
 
@@ -65,7 +65,7 @@ def write_recording(path: Path, frames: list[dict[str, Any]], trace: list[tuple[
     planned paths; the executed TCP path on the ``sim_time`` timeline."""
     import rerun as rr
 
-    with recording(path, "tidybot-demo") as rec:
+    with rerun_recording(path, "tidybot-demo") as rec:
         for k, f in enumerate(frames):
             rec.set_time("attempt", sequence=k)
             log_camera_view(rec, f["rgb"], f["depth"], f["K"], f["T_base_camera"])

@@ -5,12 +5,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from datagen import robot
 from demo.motion import IK
 from demo.teacher import TeacherConfig, pick_demonstrations, place_demonstrations
 from learning.demonstrations import write_demonstrations
 from learning.skill import Skill, SkillConfig, fit_skill
 from learning.skill_file import load_skill, save_skill
+from sim import robot
 
 
 @dataclass(frozen=True)

@@ -26,12 +26,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from datagen import robot
-from datagen import workcell as wc
 from geometry.quaternions import make_continuous, quaternion_from_matrix, slerp
 from geometry.transforms import rotation_about_z, transform_from
 from learning.demonstrations import Demonstration
 from pose.grasp import grasp_of_transform
+from sim import robot
+from sim import workcell as wc
 
 APPROACH_HEIGHT = 0.08
 """Height of the pre-grasp pose above the grasp (m)."""

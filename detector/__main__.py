@@ -23,11 +23,11 @@ import argparse
 import dataclasses
 import json
 import logging
-import os
 import sys
 from pathlib import Path
 from typing import Any, NoReturn
 
+from common.files import OutputExistsError, check_writable
 from detector.config import (
     SECTIONS,
     DetectorError,
@@ -59,19 +59,6 @@ def setup_logging() -> None:
     log.handlers[:] = [handler]
     log.setLevel(logging.INFO)
     log.propagate = False
-
-
-def check_writable(path: Path, overwrite: bool) -> None:
-    """Refuse to replace an existing output without --overwrite; the folder must be creatable."""
-    if path.exists() and not overwrite:
-        raise DetectorError(f"{path} already exists; pass --overwrite to replace it")
-    if path.exists() and path.is_dir():
-        raise DetectorError(f"{path} is a folder, expected a file path")
-    parent = path.parent
-    while not parent.exists():
-        parent = parent.parent
-    if not os.access(parent, os.W_OK):
-        raise DetectorError(f"cannot write {path}: {parent} is not writable")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -182,15 +169,15 @@ def cmd_train(a: argparse.Namespace) -> int:
 
 
 def cmd_eval(a: argparse.Namespace) -> int:
-    from detector.checkpoint import atomic_write_text
+    from common.files import write_text_atomic
     from detector.data import check_same_categories, load_split
     from detector.evaluate import evaluate_split, format_metrics, plot_confusion
     from detector.inference import Detector
 
     png = a.plots / f"{a.weights.stem}_{a.split}_confusion.png"
     if a.json:
-        check_writable(a.json, a.overwrite)
-    check_writable(png, a.overwrite)
+        check_writable(a.json, a.overwrite, "--json", file=True)
+    check_writable(png, a.overwrite, "confusion plot (--plots)", file=True)
     det = Detector.load(a.weights, a.device)
     split = load_split(a.data, a.split)
     check_same_categories(det.categories, split.categories, f"weights {a.weights}", f"{split.ann_path}")
@@ -202,14 +189,14 @@ def cmd_eval(a: argparse.Namespace) -> int:
     for name, row in zip([*names, "background"], cm.tolist()):
         print(f"  {name:<16} {' '.join(f'{v:6d}' for v in row)}")
     if a.json:
-        atomic_write_text(a.json, json.dumps(metrics, indent=2) + "\n")
+        write_text_atomic(a.json, json.dumps(metrics, indent=2) + "\n")
     plot_confusion(cm, names, png, f"{a.split}: confusion at IoU 0.5, score >= {det.post.conf}")
     log.info("confusion matrix -> %s", png)
     return 0
 
 
 def cmd_predict(a: argparse.Namespace) -> int:
-    from detector.checkpoint import atomic_write_text
+    from common.files import write_text_atomic
     from detector.data import check_same_categories, load_split, read_image
     from detector.evaluate import coco_results, predict_records
     from detector.inference import Detector
@@ -219,7 +206,7 @@ def cmd_predict(a: argparse.Namespace) -> int:
     if a.data and not a.out:
         raise DetectorError("--out FILE is required with --data (COCO results JSON)")
     if a.out:
-        check_writable(a.out, a.overwrite)
+        check_writable(a.out, a.overwrite, "--out", file=True)
     det = Detector.load(a.weights, a.device)
     if a.iou is not None:
         det.post = dataclasses.replace(det.post, iou=a.iou)
@@ -229,7 +216,7 @@ def cmd_predict(a: argparse.Namespace) -> int:
         conf = det.post.eval_conf if a.conf is None else a.conf
         dets, unread = predict_records(det, split.records, conf, a.batch, a.workers, not a.no_progress)
         results = coco_results(dets, split.category_ids)
-        atomic_write_text(a.out, json.dumps(results) + "\n")
+        write_text_atomic(a.out, json.dumps(results) + "\n")
         n_skip = len(unread) + len(split.missing)
         log.info(
             "%d detections on %d images -> %s%s", len(results), len(dets), a.out, f" ({n_skip} skipped)" * bool(n_skip)
@@ -241,7 +228,7 @@ def cmd_predict(a: argparse.Namespace) -> int:
     names = {c.id: c.name for c in det.categories}
     if a.draw:
         for path in a.images:
-            check_writable(a.draw / f"{path.stem}.png", a.overwrite)
+            check_writable(a.draw / f"{path.stem}.png", a.overwrite, "--draw", file=True)
     out: list[dict[str, Any]] = []
     skipped = 0
     for path in a.images:
@@ -275,7 +262,7 @@ def cmd_predict(a: argparse.Namespace) -> int:
         if a.draw:
             draw_detections(image, found, names, a.draw / f"{path.stem}.png")
     if a.out:
-        atomic_write_text(a.out, json.dumps(out, indent=2) + "\n")
+        write_text_atomic(a.out, json.dumps(out, indent=2) + "\n")
     if skipped:
         log.warning("%d of %d images skipped", skipped, len(a.images))
     if not out:
@@ -287,7 +274,7 @@ def draw_detections(image: Any, found: list[Any], names: dict[int, str], path: P
     """Write ``image`` with its detections drawn (colour per category) as a PNG, atomically."""
     import cv2
 
-    from detector.checkpoint import atomic_write_bytes
+    from common.files import write_bytes_atomic
 
     colours = [(0, 200, 0), (230, 40, 40), (40, 120, 255), (230, 200, 0)]
     canvas = cv2.cvtColor(image, cv2.COLOR_RGB2BGR)
@@ -300,13 +287,13 @@ def draw_detections(image: Any, found: list[Any], names: dict[int, str], path: P
     ok, png = cv2.imencode(".png", canvas)
     if not ok:
         raise DetectorError(f"could not encode {path}")
-    atomic_write_bytes(path, png.tobytes())
+    write_bytes_atomic(path, png.tobytes())
 
 
 def cmd_export(a: argparse.Namespace) -> int:
     from detector.export import export_onnx
 
-    check_writable(a.out, a.overwrite)
+    check_writable(a.out, a.overwrite, "--out", file=True)
     imgsz = parse_imgsz(a.imgsz) if a.imgsz else None
     report = export_onnx(a.weights, a.out, imgsz, a.opset)
     log.info(
@@ -328,7 +315,7 @@ def main(argv: list[str] | None = None) -> int:
     commands = {"train": cmd_train, "eval": cmd_eval, "predict": cmd_predict, "export": cmd_export}
     try:
         return commands[args.command](args)
-    except DetectorError as exc:
+    except (DetectorError, OutputExistsError, IsADirectoryError, NotADirectoryError, PermissionError) as exc:
         print(f"python -m detector {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -188,7 +188,7 @@ def plot_confusion(cm: NDArray[np.int64], names: list[str], path: Path, title: s
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from detector.checkpoint import atomic_write_bytes
+    from common.files import write_bytes_atomic
 
     labels = [*names, "background"]
     frac = cm / np.maximum(cm.sum(axis=1, keepdims=True), 1)
@@ -206,7 +206,7 @@ def plot_confusion(cm: NDArray[np.int64], names: list[str], path: Path, title: s
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=100)
     plt.close(fig)
-    atomic_write_bytes(path, buf.getvalue())
+    write_bytes_atomic(path, buf.getvalue())
 
 
 def evaluate_split(

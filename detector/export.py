@@ -31,8 +31,9 @@ import onnx
 import onnxruntime as ort
 import torch
 
+from common.files import write_bytes_atomic
 from detector.augment import letterbox
-from detector.checkpoint import atomic_write_bytes, categories_of, load_checkpoint, net_from_checkpoint
+from detector.checkpoint import categories_of, load_checkpoint, net_from_checkpoint
 from detector.config import DetectorError
 from detector.model import DecodedNet, check_input_size, fuse_batchnorm
 from detector.toyset import draw_scene
@@ -109,5 +110,5 @@ def export_onnx(
     )
     if not worst <= atol:
         raise DetectorError(f"ONNX export failed its check: onnxruntime differs from PyTorch by {worst:.3g} > {atol}")
-    atomic_write_bytes(Path(out), data)
+    write_bytes_atomic(Path(out), data)
     return report

@@ -26,7 +26,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from detector.checkpoint import atomic_write_text
+from common.files import write_text_atomic
 
 CATEGORY_NAMES = ("clamp_on_rail", "clamp_off_rail")
 
@@ -174,7 +174,7 @@ def write_toyset(
                 ann_id += 1
             image_id += 1
         coco = {"images": images, "annotations": annotations, "categories": categories}
-        atomic_write_text(out / "annotations" / f"{split}.json", json.dumps(coco))
+        write_text_atomic(out / "annotations" / f"{split}.json", json.dumps(coco))
     meta = {"generator": "detector.toyset", "seed": seed, "size": list(size), "splits": splits, "clamps": list(clamps)}
-    atomic_write_text(out / "dataset.json", json.dumps(meta, indent=2) + "\n")
+    write_text_atomic(out / "dataset.json", json.dumps(meta, indent=2) + "\n")
     return out

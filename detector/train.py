@@ -41,10 +41,9 @@ import torch.distributed as dist
 from torch import nn
 from tqdm import tqdm
 
+from common.files import write_bytes_atomic, write_text_atomic
 from detector.checkpoint import (
     atomic_torch_save,
-    atomic_write_bytes,
-    atomic_write_text,
     load_checkpoint,
     make_checkpoint,
 )
@@ -280,7 +279,7 @@ def write_metrics_csv(path: Path, history: list[dict[str, Any]]) -> None:
     writer.writeheader()
     for row in history:
         writer.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in row.items()})
-    atomic_write_text(path, buf.getvalue())
+    write_text_atomic(path, buf.getvalue())
 
 
 def plot_curves(path: Path, history: list[dict[str, Any]]) -> None:
@@ -308,7 +307,7 @@ def plot_curves(path: Path, history: list[dict[str, Any]]) -> None:
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=90)
     plt.close(fig)
-    atomic_write_bytes(path, buf.getvalue())
+    write_bytes_atomic(path, buf.getvalue())
 
 
 class StopFlag:
@@ -455,7 +454,7 @@ def _train(
     }
     if dd.main:
         out.mkdir(parents=True, exist_ok=True)
-        atomic_write_text(out / "args.json", json.dumps(run_info, indent=2) + "\n")
+        write_text_atomic(out / "args.json", json.dumps(run_info, indent=2) + "\n")
         log.info(
             "training %s params on %d images (%s), %d classes, %d epochs x %d iterations, batch %d, %s",
             f"{count_parameters(net):,}",

@@ -11,9 +11,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from common.types import FloatArray
 from geometry.transforms import transform_from
-
-FloatArray = NDArray[np.float64]
 
 T_OPENCV_OPENGL = np.diag([1.0, -1.0, -1.0, 1.0])
 """Maps OpenGL camera coordinates (x right, y up, z backward) into OpenCV ones."""

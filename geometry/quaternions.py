@@ -13,10 +13,10 @@ All functions accept arrays of quaternions of shape ``(..., 4)``.
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 from scipy.spatial.transform import Rotation
 
-FloatArray = NDArray[np.float64]
+from common.types import FloatArray
 
 UNIT_TOLERANCE = 1e-3
 """Largest accepted deviation of ``|q|`` from 1 in :func:`check_quaternions`."""

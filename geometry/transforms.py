@@ -6,11 +6,10 @@
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
+from common.types import FloatArray
 from geometry.quaternions import check_quaternions, matrix_from_quaternion, quaternion_from_matrix
-
-FloatArray = NDArray[np.float64]
 
 ORTHONORMAL_TOLERANCE = 1e-4
 """Largest accepted entry of ``|R^T R - I|`` in :func:`check_transform`."""

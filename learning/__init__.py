@@ -66,7 +66,6 @@ pose_kmp        PoseKMP: positions and orientations through a tangent space
 skill           the pipeline, Skill.plan in the base frame
 skill_file      skill model files without pickle
 plots           the thesis figures (PNG) and a rerun recording
-files           atomic writes
 cli             the command line
 
 This package owns the learning maths and its file formats.  Quaternion and

@@ -28,8 +28,8 @@ from typing import NoReturn
 import numpy as np
 from tqdm import tqdm
 
+from common.files import atomic_write, check_writable
 from learning.demonstrations import Demonstration, read_demonstrations, transform_from_vector
-from learning.files import atomic_write, check_writable
 from learning.skill import Plan, SkillConfig, learn
 from learning.skill_file import load_skill, save_skill
 
@@ -180,7 +180,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     run = {"fit": run_fit, "predict": run_predict, "plot": run_plot}[args.command]
     try:
         return run(args)
-    except (ValueError, FileExistsError, FileNotFoundError, IsADirectoryError, PermissionError) as err:
+    except (
+        ValueError,
+        FileExistsError,
+        FileNotFoundError,
+        IsADirectoryError,
+        NotADirectoryError,
+        PermissionError,
+    ) as err:
         message = " ".join(str(err).split())
         print(f"learning {args.command}: error: {message}", file=sys.stderr)
         return 2

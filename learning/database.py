@@ -14,9 +14,9 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
-FloatArray = NDArray[np.float64]
+from common.types import FloatArray
 
 VIA_DT_TOL = 5e-4
 """Via points closer than this in time to a database entry replace it (database time units)."""

@@ -32,13 +32,12 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
+from common.files import atomic_write, check_writable
+from common.types import FloatArray
 from geometry.quaternions import check_quaternions
 from geometry.transforms import check_transform, pose_from_transform, transform_from_pose
-from learning.files import atomic_write, check_writable
-
-FloatArray = NDArray[np.float64]
 
 DEMO_FORMAT = "tidybot-demonstration"
 DEMO_FORMAT_VERSION = 1

@@ -24,14 +24,11 @@ import math
 from collections.abc import Callable, Sequence
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
+from common.types import FloatArray, IntArray
 from geometry.quaternions import check_quaternions, pairwise_angle, slerp
 from learning.demonstrations import Demonstration, demonstration_from_array
-
-FloatArray = NDArray[np.float64]
-IntArray = NDArray[np.intp]
-
 
 BLOCK_ROWS = 32
 """Rows of the cost matrix computed and accumulated together (a block stays in the CPU cache)."""

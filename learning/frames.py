@@ -18,13 +18,12 @@ linearisation.
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
+from common.types import FloatArray
 from geometry.quaternions import check_quaternions, conjugate, matrix_from_quaternion, multiply
 from geometry.transforms import check_transform, invert_transform, pose_from_transform
 from learning.demonstrations import Demonstration
-
-FloatArray = NDArray[np.float64]
 
 
 def _frame_rotation(T_base_frame: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:

@@ -25,13 +25,11 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 from scipy.linalg import solve_triangular
 
+from common.types import FloatArray, IntArray
 from learning.database import ReferenceDatabase
-
-FloatArray = NDArray[np.float64]
-IntArray = NDArray[np.intp]
 
 LOG_2PI = math.log(2.0 * math.pi)
 

@@ -59,12 +59,11 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 from scipy.linalg import LinAlgError, blas, cho_solve, cholesky
 
+from common.types import FloatArray
 from learning.database import DEFAULT_VIA_VARIANCE, VIA_DT_TOL, ReferenceDatabase, insert_via_points
-
-FloatArray = NDArray[np.float64]
 
 
 def kernel(ta: ArrayLike, tb: ArrayLike, length_scale: float) -> FloatArray:

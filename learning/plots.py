@@ -25,14 +25,13 @@ import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.patches import Ellipse
-from numpy.typing import NDArray
 
+from common.files import atomic_write, check_writable
+from common.recording import rerun_recording
+from common.types import FloatArray
 from learning.demonstrations import Demonstration
-from learning.files import atomic_write, check_writable, reserve_temporary
 from learning.pose_kmp import PoseKMP, poses_from_features
 from learning.skill import Learned
-
-FloatArray = NDArray[np.float64]
 
 VIA_LENGTH_SCALES = (0.01, 0.1, 0.3)
 """Length scales of the via-point panels (thesis Fig. 4.3 a, b, c)."""
@@ -175,11 +174,8 @@ def record(
     import rerun as rr
 
     p = check_writable(path, overwrite)
-    tmp = Path(reserve_temporary(p))
     frame = learned.skill.frame
-    rec = rr.RecordingStream("tidybot_learning")
-    rec.save(tmp)
-    try:
+    with rerun_recording(p, "tidybot_learning", root="base", overwrite=overwrite) as rec:
         for d in demos_base:
             rec.log(f"base/demos/{d.name or 'demo'}", rr.LineStrips3D([d.positions]), static=True)
         for d in learned.aligned:
@@ -192,12 +188,4 @@ def record(
         for ls, traj in zip(VIA_LENGTH_SCALES, adapted):
             rec.log(f"{frame}/via/length_scale_{ls:g}", rr.LineStrips3D([traj]), static=True)
         rec.log(f"{frame}/via/end", rr.Points3D([end], radii=0.005), static=True)
-        rec.flush()
-        rec.disconnect()
-        if p.exists() and not overwrite:
-            raise FileExistsError(f"{p} exists; pass --overwrite (overwrite=True) to replace it")
-        os.replace(tmp, p)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
     return p

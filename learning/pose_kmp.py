@@ -15,13 +15,12 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
+from common.types import FloatArray
 from geometry.quaternions import check_quaternions, exp_at, log_at
 from learning.database import DEFAULT_VIA_VARIANCE, VIA_DT_TOL, ReferenceDatabase
 from learning.kmp import KMP
-
-FloatArray = NDArray[np.float64]
 
 PoseVia = tuple[float, ArrayLike, ArrayLike] | tuple[float, ArrayLike, ArrayLike, ArrayLike | None]
 

@@ -18,11 +18,10 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
+from common.types import FloatArray
 from geometry.quaternions import check_quaternions, make_continuous, mean
-
-FloatArray = NDArray[np.float64]
 
 
 def sign_reference(series: Sequence[ArrayLike]) -> FloatArray:

@@ -28,8 +28,9 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
+from common.types import FloatArray
 from geometry.quaternions import check_quaternions, log_at
 from geometry.transforms import invert_transform, pose_from_transform
 from learning.database import DEFAULT_VIA_VARIANCE, ReferenceDatabase
@@ -40,8 +41,6 @@ from learning.gmm import GMM
 from learning.kmp import check_hyperparameters
 from learning.pose_kmp import PoseKMP, poses_from_features
 from learning.signs import align_signs, sign_reference
-
-FloatArray = NDArray[np.float64]
 
 
 @dataclass(frozen=True)

@@ -35,9 +35,9 @@ from pathlib import Path
 
 import numpy as np
 
+from common.files import atomic_write
 from geometry.quaternions import check_quaternions
 from learning.database import ReferenceDatabase
-from learning.files import atomic_write
 from learning.skill import Skill
 
 SKILL_FORMAT = "tidybot-skill"

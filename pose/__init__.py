@@ -3,7 +3,7 @@
 What it owns: the box-centre baseline of the reference thesis (section 3.3.3), the
 robust depth + model method, grasp and approach poses for the demo, evaluation
 against the labels, pictures, and ``python -m pose estimate|eval``.  It reads the
-workcell and the clamp model from ``datagen`` (never redefines them), all
+workcell and the clamp model from ``sim`` (never redefines them), all
 rotation and camera maths from ``geometry``, detections from ``detector`` (at run
 time, only with ``--weights``) and ``T_base_camera`` from ``calibration``; it must
 not touch other packages' files or outputs, and never modifies a dataset.
@@ -13,12 +13,12 @@ Frames and notation (``T_a_b`` maps frame-b coordinates into frame a, ``p_a = T_
 base
     The robot base frame = the world frame of the dataset, z up; the table top is the
     plane ``z = TABLE_TOP_Z = 0`` and the rail tops ``z = RAIL_HEIGHT = 0.012`` over
-    the rails (``datagen.workcell``).
+    the rails (``sim.workcell``).
 camera
     OpenCV (x right, y down, z forward); ``K`` maps it to pixels, ``T_base_camera``
     is its pose (the hand-eye calibration, or the dataset's ``T_world_camera``).
 object
-    The clamp frame of ``datagen.assets`` (origin at the centre of the base block's
+    The clamp frame of ``sim.assets`` (origin at the centre of the base block's
     bottom face, x along the long axis towards the taller lever, z up out of the base);
     ``T_base_object`` is what :func:`estimate` returns and what the labels give.
 support

@@ -18,18 +18,14 @@ rotation is the identity.
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import NDArray
 
-from datagen import workcell as wc
+from common.types import FloatArray
 from geometry.camera import backproject
 from geometry.transforms import transform_points
 from pose.records import DepthView, Detection, ObjectPose, Skipped
 from pose.support import RAIL_TOP_Z
-
-FloatArray = NDArray[np.float64]
-
-ON_RAIL = 1
-"""Category id of ``clamp_on_rail`` (datagen.scene.CATEGORIES)."""
+from sim import workcell as wc
+from sim.records import Category
 
 
 def box_centre_pixel(bbox_xyxy: FloatArray) -> tuple[int, int]:
@@ -59,7 +55,7 @@ def estimate_center(
         return Skipped(index, p)
     if table_height:
         p = p.copy()
-        p[2] = RAIL_TOP_Z if det.category_id == ON_RAIL else wc.TABLE_TOP_Z
+        p[2] = RAIL_TOP_Z if det.category_id == Category.CLAMP_ON_RAIL else wc.TABLE_TOP_Z
     T = np.eye(4)
     T[:3, 3] = p
     # the centre pixel may land anywhere on the clamp: std of a uniform spread over its extent, L / sqrt(12)

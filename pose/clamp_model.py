@@ -1,6 +1,6 @@
 """The clamp as the pose fit sees it: surface samples, a nearest-neighbour index and its resting poses.
 
-Built from ``datagen.assets.mesh_for("clamp", ())`` (object frame: origin at the
+Built from ``sim.assets.mesh_for("clamp", ())`` (object frame: origin at the
 centre of the base block's bottom face, x towards the taller lever block, z up,
 peg below the origin).  A *resting pose* is a rotation ``R_s`` (3, 3) and a
 height ``z_s`` (m) such that the clamp at ``[R_s, (0, 0, z_s)]`` touches the
@@ -17,12 +17,10 @@ from dataclasses import dataclass
 
 import numpy as np
 import trimesh
-from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
-from datagen.assets import mesh_for
-
-FloatArray = NDArray[np.float64]
+from common.types import FloatArray
+from sim.assets import mesh_for
 
 
 @dataclass(frozen=True)

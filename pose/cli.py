@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from datagen.io import write_json_atomic
+from common.files import check_writable, write_json_atomic
 from pose.config import RobustConfig, SupportConfig
 from pose.dataset import Split, load_split
 from pose.errors import PoseError
@@ -37,20 +37,6 @@ from pose.grasp import approach_pose, grasp_pose
 from pose.pipeline import FrameResult, load_detector, run_split
 
 FORMAT_VERSION = 1
-
-
-def check_output(path: Path, overwrite: bool, what: str) -> Path:
-    """Refuse an existing ``path`` without ``overwrite`` and a parent that cannot be created."""
-    if path.exists() and not overwrite:
-        raise PoseError(f"{what} {path} exists; pass --overwrite to replace it")
-    if path.exists() and path.is_dir() != (what == "pictures folder"):
-        raise PoseError(f"{what} {path} exists and is a {'folder' if path.is_dir() else 'file'}")
-    parent = path.parent if what != "pictures folder" else path
-    try:
-        parent.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise PoseError(f"cannot create {parent} for the {what}: {exc.strerror}") from None
-    return path
 
 
 def _camera(args: argparse.Namespace, split: Split) -> tuple[np.ndarray | None, Split, str]:
@@ -96,9 +82,9 @@ def _pictures(folder: Path, results: list[FrameResult], method: str) -> list[Pat
 
 
 def cmd_estimate(args: argparse.Namespace) -> int:
-    out = check_output(args.out, args.overwrite, "output")
+    out = check_writable(args.out, args.overwrite, "--out", file=True)
     if args.pictures is not None:
-        check_output(args.pictures, args.overwrite, "pictures folder")
+        check_writable(args.pictures, args.overwrite, "--pictures")
     split = load_split(args.data, args.split)
     T, split, camera = _camera(args, split)
     detector = load_detector(args.weights) if args.weights else None
@@ -225,9 +211,9 @@ def evaluate_datasets(
 
 
 def cmd_eval(args: argparse.Namespace) -> int:
-    out = check_output(args.json, args.overwrite, "output")
+    out = check_writable(args.json, args.overwrite, "--json", file=True)
     if args.pictures is not None:
-        check_output(args.pictures, args.overwrite, "pictures folder")
+        check_writable(args.pictures, args.overwrite, "--pictures")
     methods = list(METHODS) if args.method == "all" else [args.method]
     boxes = (["truth"] if args.gt_boxes or not args.weights else []) + (["detector"] if args.weights else [])
     cam = None if args.gt_camera else args

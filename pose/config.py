@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 class SupportConfig:
     """How the known (or fitted) support surfaces are removed from a detection's points."""
 
-    table: str = "known"  # known: table z = TABLE_TOP_Z, rails from datagen.workcell; ransac: table fitted per image
+    table: str = "known"  # known: table z = TABLE_TOP_Z, rails from sim.workcell; ransac: table fitted per image
     margin: float = 0.0025  # points closer than this to a support surface belong to it, m
     rail_grow: float = 0.004  # rail footprints grown by this much (their side faces), m
     max_height: float = 0.05  # points higher than this above the support are not a clamp, m

@@ -17,10 +17,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from datagen.io import read_depth_png, read_rgb
+from common.images import read_depth_png, read_rgb
+from common.types import FloatArray
 from pose.errors import PoseError
-
-FloatArray = NDArray[np.float64]
 
 
 @dataclass(frozen=True)

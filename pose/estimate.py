@@ -15,8 +15,9 @@ from dataclasses import replace
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
+from common.types import FloatArray
 from geometry.camera import check_intrinsics, depth_to_points
 from geometry.transforms import check_transform, invert_transform, transform_points
 from pose.baseline import estimate_center
@@ -26,8 +27,6 @@ from pose.points import box_problem
 from pose.records import DepthView, ObjectPose, Skipped, as_detection
 from pose.robust import estimate_robust
 from pose.support import fit_table, levelling
-
-FloatArray = NDArray[np.float64]
 
 METHODS = ("center", "center_table", "robust_noicp", "robust")
 """``center``: the thesis baseline; ``center_table``: the same with z from the known support height;

@@ -22,13 +22,11 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
+from common.types import FloatArray
 from geometry.transforms import rotation_error_deg, wrap_angle, yaw_of
 from pose.dataset import GroundTruth
 from pose.records import ObjectPose, Skipped
-
-FloatArray = NDArray[np.float64]
 
 IOU_THRESHOLD = 0.5
 """Least IoU of a detector box with a ground-truth box to count as that clamp."""

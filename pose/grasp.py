@@ -8,7 +8,7 @@ object
     The clamp frame of :class:`~pose.records.ObjectPose` (origin at the centre of the
     base block's bottom face, x towards the lever, y across the 20 mm width, z up).
 tcp
-    ``panda_grasptarget`` (``datagen.robot.TCP_LINK``): between the fingertips, z out of
+    ``panda_grasptarget`` (``sim.robot.TCP_LINK``): between the fingertips, z out of
     the hand, the fingers close along y.
 
 The grasp ``T_base_tcp`` has
@@ -39,16 +39,14 @@ hand descends straight down from it to the grasp.
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import NDArray
 
-from datagen import robot
-from datagen import workcell as wc
+from common.types import FloatArray
 from geometry.transforms import check_transform, transform_points, yaw_of
 from pose.clamp_model import clamp_model
 from pose.config import GraspConfig
 from pose.records import ObjectPose
-
-FloatArray = NDArray[np.float64]
+from sim import robot
+from sim import workcell as wc
 
 FINGERTIP_REACH = 0.0072
 """How far the Panda fingertips reach beyond the TCP along its z axis (m), from the finger collision meshes."""

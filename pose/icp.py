@@ -27,15 +27,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
+from common.types import BoolArray, FloatArray
 from geometry.camera import project
 from geometry.transforms import rotation_about_z
 from pose.clamp_model import ClampModel, RestingPose
-
-FloatArray = NDArray[np.float64]
-BoolArray = NDArray[np.bool_]
 
 
 @dataclass(frozen=True)

@@ -22,13 +22,13 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from datagen.io import write_png_atomic
+from common.images import write_png_atomic
+from common.recording import log_camera_view, rerun_recording
+from common.types import FloatArray
 from geometry.camera import depth_to_points, project
 from geometry.transforms import invert_transform, transform_points
 from pose.dataset import GroundTruth
 from pose.records import Detection, ObjectPose
-
-FloatArray = NDArray[np.float64]
 
 BOX_COLORS = {1: (255, 150, 0), 2: (0, 200, 255)}
 """RGB box colour per category (1 on rail, 2 off rail); others white."""
@@ -167,12 +167,9 @@ class Recording:
 
         self.rr = rr
         self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self.tmp = self.path.with_name(f".tmp-{self.path.name}")
         self.max_points = max_points
-        self.rec = rr.RecordingStream("tidybot-pose")
-        self.rec.save(str(self.tmp))
-        self.rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        self._saving = rerun_recording(self.path, "tidybot-pose")
+        self.rec = self._saving.__enter__()
         self.step = 0
 
     def log_image(
@@ -188,18 +185,8 @@ class Recording:
         rr, rec = self.rr, self.rec
         rec.set_time("image", sequence=self.step)
         self.step += 1
+        log_camera_view(rec, rgb, depth, K, T_base_camera, self.max_points)
         T = T_base_camera
-        rec.log("world/camera", rr.Transform3D(translation=T[:3, 3], mat3x3=T[:3, :3]))
-        rec.log(
-            "world/camera/image",
-            rr.Pinhole(image_from_camera=K, resolution=[rgb.shape[1], rgb.shape[0]], camera_xyz=rr.ViewCoordinates.RDF),
-        )
-        rec.log("world/camera/image", rr.Image(rgb))
-        pts, pix = depth_to_points(depth, K)
-        if len(pts) > self.max_points:
-            keep = np.linspace(0, len(pts) - 1, self.max_points).astype(int)
-            pts, pix = pts[keep], pix[keep]
-        rec.log("world/points", rr.Points3D(transform_points(T, pts), colors=rgb[pix[:, 0], pix[:, 1]], radii=0.001))
         used = [p.pixels for p in poses if p.pixels is not None and len(p.pixels)]
         if used:
             uv = np.concatenate(used)
@@ -220,9 +207,7 @@ class Recording:
 
     def close(self) -> Path:
         """Flush and move the recording into place; returns its path."""
-        self.rec.flush()
-        self.rec.disconnect()
-        os.replace(self.tmp, self.path)
+        self._saving.__exit__(None, None, None)
         return self.path
 
 

@@ -15,13 +15,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from common.types import FloatArray
 from pose.config import RobustConfig
 from pose.dataset import Frame, Split
 from pose.errors import PoseError
 from pose.estimate import estimate_detailed
 from pose.records import Detection, ObjectPose, Skipped
-
-FloatArray = NDArray[np.float64]
 
 
 def load_detector(weights: str | Path) -> Any:

@@ -16,12 +16,10 @@ from numpy.typing import NDArray
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
+from common.types import FloatArray, IntArray
 from geometry.camera import depth_to_points
 from geometry.transforms import transform_points
 from pose.config import ClusterConfig
-
-FloatArray = NDArray[np.float64]
-IntArray = NDArray[np.intp]
 
 
 @dataclass(frozen=True)

@@ -8,9 +8,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from common.types import FloatArray
 from geometry.transforms import yaw_of
-
-FloatArray = NDArray[np.float64]
 
 
 @dataclass(frozen=True)
@@ -35,7 +34,7 @@ class ObjectPose:
     """The estimated pose of one detected clamp in the robot base frame.
 
     T_base_object : (4, 4) maps clamp-frame coordinates (m) into the base frame; the clamp
-        frame is datagen's (origin at the centre of the base block's bottom face, x towards
+        frame is sim's (origin at the centre of the base block's bottom face, x towards
         the lever, z up).
     position_std : (3,) one-sigma uncertainty of the origin along base x, y, z (m).
     yaw_std : one-sigma uncertainty of :attr:`yaw` (rad); ``inf`` when the method gives no yaw.

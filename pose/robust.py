@@ -4,7 +4,7 @@ For one detection:
 
 1. the depth pixels in the box (or mask), back-projected into the base frame;
    invalid readings (0, NaN) are already gone;
-2. drop the support: the known table and rails (``datagen.workcell``; with
+2. drop the support: the known table and rails (``sim.workcell``; with
    ``table="ransac"`` the table plane is first fitted to the image and the camera
    re-levelled onto it, see :func:`pose.estimate.estimate_detailed`), and anything
    higher than a clamp above it;
@@ -38,6 +38,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from common.types import FloatArray
 from geometry.transforms import invert_transform, transform_points
 from pose.clamp_model import ClampModel, RestingPose, clamp_model, principal_angle
 from pose.config import FitConfig, RobustConfig
@@ -45,11 +46,7 @@ from pose.icp import Camera, Fit, evaluate_fit, icp, pose_matrix, visible_sample
 from pose.points import box_points, cluster_labels, largest_cluster, pixel_box
 from pose.records import DepthView, Detection, ObjectPose, Skipped
 from pose.support import RAIL_PLANE, TABLE_PLANE, Plane, known_support_height, known_support_mask
-
-FloatArray = NDArray[np.float64]
-
-ON_RAIL, OFF_RAIL = 1, 2
-"""Dataset category ids (datagen.scene.CATEGORIES) that choose the resting-pose hypotheses."""
+from sim.records import Category
 
 
 def trimmed_centre(points: FloatArray, keep: float = 0.8) -> FloatArray:
@@ -72,9 +69,9 @@ def height_profile_sign(points: FloatArray, axis_angle: float) -> float:
 
 def hypotheses_for(category_id: int, model: ClampModel) -> list[RestingPose]:
     """Resting poses to try: in a hole for on-rail clamps, on the table for off-rail ones, all otherwise."""
-    if category_id == ON_RAIL:
+    if category_id == Category.CLAMP_ON_RAIL:
         return [r for r in model.resting if r.in_hole]
-    if category_id == OFF_RAIL:
+    if category_id == Category.CLAMP_OFF_RAIL:
         return [r for r in model.resting if not r.in_hole]
     return list(model.resting)
 

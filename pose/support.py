@@ -3,7 +3,7 @@
 A *support plane* is ``n . p = d`` in the base frame with a unit normal ``n``
 pointing up (``n_z > 0``); the height of a point above it is ``n . p - d``.
 The known workcell has two: the table top ``z = TABLE_TOP_Z`` and the rail tops
-``z = TABLE_TOP_Z + RAIL_HEIGHT`` over the rail footprints (``datagen.workcell``).
+``z = TABLE_TOP_Z + RAIL_HEIGHT`` over the rail footprints (``sim.workcell``).
 When the table's height (or level) in the base frame is not trusted, :func:`fit_table`
 finds it in the depth image (RANSAC) and :func:`levelling` gives the rigid motion
 that puts it back onto ``z = TABLE_TOP_Z``; the rails keep their place on it.
@@ -14,14 +14,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
 
-from datagen import workcell as wc
+from common.types import BoolArray, FloatArray
 from geometry.transforms import rotation_about_axis
 from pose.config import SupportConfig
-
-FloatArray = NDArray[np.float64]
-BoolArray = NDArray[np.bool_]
+from sim import workcell as wc
 
 RAIL_TOP_Z = wc.TABLE_TOP_Z + wc.RAIL_HEIGHT
 """Base-frame z of the rail tops (m), where an on-rail clamp's bottom face rests."""

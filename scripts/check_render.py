@@ -7,7 +7,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from datagen.vulkan import RenderDeviceError, check_sapien_renders, configure_vulkan  # noqa: E402
+from sim.vulkan import RenderDeviceError, check_sapien_renders, configure_vulkan  # noqa: E402
 
 
 def main() -> int:

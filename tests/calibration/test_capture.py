@@ -14,9 +14,9 @@ from calibration.cli import main
 from calibration.corners import detect_corners
 from calibration.handeye import motion_summary
 from calibration.poses import PoseConfig, collision_free
-from datagen import robot as rb
 from geometry.camera import project
 from geometry.transforms import invert_transform, rotation_error_deg, transform_points
+from sim import robot as rb
 from tests.calibration.conftest import N_POSES, SimCapture
 
 

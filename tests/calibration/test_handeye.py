@@ -159,7 +159,7 @@ def test_motion_summary_of_known_rotations() -> None:
 
 
 def test_trap_tsai_is_singular_for_a_camera_turned_by_180_degrees() -> None:
-    from datagen.workcell import workstation_camera_pose
+    from sim.workcell import workstation_camera_pose
 
     X = workstation_camera_pose()  # looks back at the robot: turned by exactly 180 degrees
     assert rotation_error_deg(np.eye(3), X[:3, :3]) == pytest.approx(180.0)

@@ -44,7 +44,7 @@ def test_load_handeye_missing_file(tmp_path: Path) -> None:
 def test_write_json_refuses_to_overwrite_and_leaves_no_temporary(tmp_path: Path) -> None:
     p = write_json(tmp_path / "a.json", {"x": np.arange(3)})
     assert json.loads(p.read_text()) == {"x": [0, 1, 2]}
-    with pytest.raises(CalibrationError, match="--overwrite"):
+    with pytest.raises(FileExistsError, match="--overwrite"):
         write_json(p, {"x": 1})
     write_json(p, {"x": 2}, overwrite=True)
     assert json.loads(p.read_text()) == {"x": 2}

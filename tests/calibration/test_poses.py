@@ -15,9 +15,9 @@ from calibration.poses import (
     plate_extent,
     visible,
 )
-from datagen import robot as rb
-from datagen.workcell import CameraModel, workstation_camera_pose
 from geometry.transforms import invert_transform, transform_from, transform_points
+from sim import robot as rb
+from sim.workcell import CameraModel, workstation_camera_pose
 
 BOARD = Chessboard(9, 6, 0.03)
 

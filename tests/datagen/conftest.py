@@ -6,9 +6,10 @@ from pathlib import Path
 
 import pytest
 
-from datagen.config import GenConfig, SceneConfig, ViewConfig
+from datagen.config import GenConfig
 from datagen.generate import generate
-from datagen.workcell import CameraModel
+from sim.sampling import SceneConfig, ViewConfig
+from sim.workcell import CameraModel
 
 SMALL = GenConfig(
     scenes=4,

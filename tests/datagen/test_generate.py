@@ -16,12 +16,12 @@ import trimesh
 from pycocotools import mask as mask_utils
 from pycocotools.coco import COCO
 
-from datagen.assets import mesh_for
+from common.images import read_depth_png
 from datagen.config import SPLIT_NAMES
 from datagen.generate import config_digest, generate, prepare_output, split_of_scenes
-from datagen.io import read_depth_png
 from geometry.camera import depth_to_points
 from geometry.transforms import invert_transform, transform_points
+from sim.assets import mesh_for
 
 from .conftest import SMALL
 

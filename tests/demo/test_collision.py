@@ -5,8 +5,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from datagen import robot
-from datagen import workcell as wc
 from demo.collision import (
     Box,
     Scene,
@@ -19,6 +17,8 @@ from demo.collision import (
 )
 from geometry.camera import intrinsics_from_fov, look_at
 from geometry.transforms import invert_transform, rotation_about_z, transform_from, transform_points
+from sim import robot
+from sim import workcell as wc
 
 
 def test_signed_distance_to_a_turned_box() -> None:
@@ -112,7 +112,7 @@ def test_a_carried_clamp_counts_as_part_of_the_arm(low_q: np.ndarray) -> None:
 
 @pytest.mark.parametrize("grow", [0.0, 0.004])
 def test_the_clamp_box_holds_the_whole_clamp(grow: float) -> None:
-    from datagen.assets import mesh_for
+    from sim.assets import mesh_for
 
     T = transform_from(rotation_about_z(0.4), [0.3, 0.2, 0.01])
     verts = transform_points(T, np.asarray(mesh_for("clamp", ()).vertices))

@@ -8,13 +8,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from datagen.config import ViewConfig
 from demo.__main__ import main
 from demo.accounting import OUTCOMES
 from demo.pipeline import DemoConfig, demo_scene, run, run_episode
 from demo.report import format_report
 from demo.skills import teach
 from demo.teacher import TeacherConfig
+from sim.sampling import ViewConfig
 
 
 @pytest.mark.slow

@@ -5,8 +5,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from datagen import robot
-from datagen import workcell as wc
 from demo import planning, teacher
 from demo.collision import Scene, workcell_boxes
 from demo.motion import Unreachable
@@ -14,6 +12,8 @@ from demo.skills import Skills, teach
 from geometry.transforms import rotation_about_z, transform_from
 from pose.clamp_model import clamp_model
 from pose.grasp import FINGERTIP_REACH
+from sim import robot
+from sim import workcell as wc
 
 RAIL_TOP = wc.TABLE_TOP_Z + wc.RAIL_HEIGHT
 

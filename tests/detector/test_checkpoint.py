@@ -75,10 +75,11 @@ def test_class_list_mismatch_with_the_data_is_an_error(toy_data: Path, tmp_path:
 def test_atomic_writes_leave_no_temporary_and_normal_permissions(tmp_path: Path) -> None:
     import os
 
-    from detector.checkpoint import atomic_torch_save, atomic_write_text
+    from common.files import write_text_atomic
+    from detector.checkpoint import atomic_torch_save
 
-    atomic_write_text(tmp_path / "a.txt", "one")
-    atomic_write_text(tmp_path / "a.txt", "two")
+    write_text_atomic(tmp_path / "a.txt", "one")
+    write_text_atomic(tmp_path / "a.txt", "two")
     atomic_torch_save(tmp_path / "b.pt", {"x": torch.ones(2)})
     assert (tmp_path / "a.txt").read_text() == "two"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.txt", "b.pt"]

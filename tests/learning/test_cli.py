@@ -64,7 +64,7 @@ def test_fit_predict_round_trip(demo_dir: Path, tmp_path: Path, capsys: pytest.C
     before = out.read_bytes()
     capsys.readouterr()
     assert main(argv) == 2
-    assert "traj.csv exists; pass --overwrite" in error_line(capsys)
+    assert "traj.csv already exists; pass --overwrite" in error_line(capsys)
     assert out.read_bytes() == before
     assert main([*argv, "--overwrite"]) == 0
 
@@ -88,7 +88,7 @@ def test_fit_predict_round_trip(demo_dir: Path, tmp_path: Path, capsys: pytest.C
         (["predict", "--model", "{tmp}/s.npz", "--out", "{tmp}/t.csv"], "--object-pose is required"),
         (["fit", "--demos", "{demos}", "--out", "{tmp}/x.npz", "--frame", "bin"], "no frame 'bin'"),
         (["fit", "--demos", "{demos}", "--out", "{tmp}/x.npz", "--components", "200"], "too few for 200"),
-        (["fit", "--demos", "{demos}", "--out", "/nonexistent/x.npz"], "folder /nonexistent does not exist"),
+        (["fit", "--demos", "{demos}", "--out", "{demos}/demo_001.csv/x.npz"], "demo_001.csv is a file, not a folder"),
         (["plot", "--demos", "{demos}"], "the following arguments are required: --out"),
     ],
 )

@@ -111,14 +111,14 @@ def test_file_round_trip_is_exact_and_readable_with_numpy_and_json(tmp_path: Pat
     meta = json.loads((tmp_path / "pick_01.json").read_text())
     assert meta["format"] == "tidybot-demonstration" and meta["version"] == 1
     assert set(meta["frames"]["object"]) == {"position", "quaternion"}
-    assert not list(tmp_path.glob(".*tmp"))  # no temporary file left behind
+    assert not list(tmp_path.glob(".tmp-*"))  # no temporary file left behind
 
 
 def test_writing_refuses_to_overwrite(tmp_path: Path) -> None:
     demo = synthetic_demos(1, 20)[0]
     write_demonstration(tmp_path / "a.csv", demo)
     before = (tmp_path / "a.csv").read_bytes()
-    with pytest.raises(FileExistsError, match="a.csv exists; pass --overwrite"):
+    with pytest.raises(FileExistsError, match="a.csv already exists; pass --overwrite"):
         write_demonstration(tmp_path / "a.csv", synthetic_demos(1, 30, seed=1)[0])
     assert (tmp_path / "a.csv").read_bytes() == before
     write_demonstration(tmp_path / "a.csv", synthetic_demos(1, 30, seed=1)[0], overwrite=True)

@@ -55,7 +55,7 @@ def test_rerun_recording(learned: Learned, tmp_path: Path) -> None:
         b"object/via/end",
     ):
         assert entity in data
-    assert not list(tmp_path.glob(".*.tmp"))
+    assert not list(tmp_path.glob(".tmp-*"))
     rerun = shutil.which("rerun", path=str(Path(sys.executable).parent))
     if rerun:
         res = subprocess.run([rerun, "rrd", "verify", str(path)], capture_output=True, text=True, timeout=60)

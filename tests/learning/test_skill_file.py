@@ -43,10 +43,10 @@ def test_round_trip_is_exact(skill_path: Path) -> None:
 
 def test_refuses_to_overwrite(skill_path: Path) -> None:
     before = skill_path.read_bytes()
-    with pytest.raises(FileExistsError, match="pick.npz exists"):
+    with pytest.raises(FileExistsError, match="pick.npz already exists"):
         save_skill(skill_path, load_skill(skill_path))
     assert skill_path.read_bytes() == before
-    assert not list(skill_path.parent.glob(".*.tmp"))
+    assert not list(skill_path.parent.glob(".tmp-*"))
 
 
 def test_rejects_other_versions_shapes_and_pickles(skill_path: Path, tmp_path: Path) -> None:

@@ -7,9 +7,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from datagen.config import GenConfig, SceneConfig
+from datagen.config import GenConfig
 from datagen.generate import generate
 from geometry.camera import intrinsics_from_fov, look_at
+from sim.sampling import SceneConfig
 
 RENDERED = GenConfig(
     scenes=3,

@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import trimesh
 
-from datagen import workcell as wc
-from datagen.assets import mesh_for
 from geometry.camera import backproject
 from geometry.transforms import invert_transform, transform_points
+from sim import workcell as wc
+from sim.assets import mesh_for
 
 
 def workcell_meshes() -> list[trimesh.Trimesh]:

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from datagen import workcell as wc
 from geometry.camera import backproject
 from geometry.transforms import transform_points
 from pose.baseline import box_centre_pixel
 from pose.estimate import estimate, estimate_detailed
+from sim import workcell as wc
 
 
 def test_box_centre_pixel_is_the_floor_of_the_centre() -> None:

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 import trimesh
 
-from datagen import workcell as wc
-from datagen.assets import mesh_for
 from pose.clamp_model import clamp_model, principal_angle
+from sim import workcell as wc
+from sim.assets import mesh_for
 
 
 def test_resting_poses_touch_the_plane() -> None:

@@ -5,13 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from datagen import workcell as wc
 from geometry.camera import look_at, project
 from geometry.transforms import invert_transform, rotation_about_z, transform_from, transform_points
 from pose.clamp_model import clamp_model
 from pose.errors import PoseError
 from pose.estimate import METHODS, check_depth, estimate, estimate_detailed
 from pose.records import Detection, as_detection
+from sim import workcell as wc
 from tests.pose.synthetic import clamp_at, render_depth, workcell_meshes
 
 

@@ -5,13 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from datagen import robot
-from datagen import workcell as wc
 from geometry.transforms import check_transform, invert_transform, rotation_about_z, transform_from, transform_points
 from pose.clamp_model import clamp_model
 from pose.config import GraspConfig
 from pose.grasp import FINGERTIP_REACH, approach_pose, finger_opening, grasp_of_transform, grasp_pose
 from pose.records import ObjectPose
+from sim import robot
+from sim import workcell as wc
 
 
 def _pose(T: np.ndarray, support_z: float, has_yaw: bool = True) -> ObjectPose:

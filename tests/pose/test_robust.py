@@ -7,8 +7,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from datagen import workcell as wc
-from datagen.depth_noise import apply_depth_noise
 from geometry.camera import look_at, project
 from geometry.transforms import (
     invert_transform,
@@ -24,6 +22,8 @@ from pose.config import FitConfig, RobustConfig, SupportConfig
 from pose.dataset import load_split
 from pose.estimate import estimate, estimate_detailed
 from pose.robust import height_profile_sign, trimmed_centre
+from sim import workcell as wc
+from sim.depth_noise import apply_depth_noise
 from tests.pose.synthetic import clamp_at, render_depth, workcell_meshes
 
 

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from datagen import workcell as wc
 from geometry.transforms import transform_points
 from pose.config import SupportConfig
 from pose.support import RAIL_TOP_Z, Plane, fit_table, known_support_height, known_support_mask, levelling
+from sim import workcell as wc
 
 
 def test_known_support_height_and_mask() -> None:

@@ -1,6 +1,6 @@
-"""The simulated workcell the demo runs in: physics, rendering, the robot and its camera.
+"""The live simulated workcell (the demo's and the recorder's): physics, rendering, the robot and its camera.
 
-A :class:`World` is built from a :class:`datagen.scene.SceneSpec` (the same
+A :class:`World` is built from a :class:`sim.records.SceneSpec` (the same
 scene descriptions the dataset is made of, so the detector sees the kind of
 images it was trained on) and adds what a dataset does not need: PhysX bodies
 for every object, the Panda as a driven articulation with a working gripper,
@@ -18,13 +18,13 @@ from typing import Any
 
 import numpy as np
 
-from datagen import assets, robot
-from datagen import workcell as wc
-from datagen.depth_noise import apply_depth_noise
-from datagen.render_sapien import MaterialCache, add_camera, add_lighting, read_depth, read_rgb, render_body
-from datagen.scene import ObjectSpec, SceneSpec
-from datagen.vulkan import configure_vulkan
 from geometry.transforms import invert_transform, transform_points
+from sim import assets, robot
+from sim import workcell as wc
+from sim.depth_noise import apply_depth_noise
+from sim.records import ObjectSpec, SceneSpec
+from sim.render_sapien import MaterialCache, add_camera, add_lighting, read_depth, read_rgb, render_body
+from sim.vulkan import configure_vulkan
 
 TIMESTEP = 1.0 / 240.0
 """Physics step (s)."""
@@ -113,8 +113,8 @@ class World:
         from dataclasses import replace
 
         from datagen.labels import amodal_mask
-        from datagen.render_sapien import read_entity_ids
-        from datagen.scene import View
+        from sim.records import View
+        from sim.render_sapien import read_entity_ids
 
         self.scene.update_render()
         self.camera.take_picture()

@@ -257,7 +257,7 @@ def solve_ik(
 
 def ik_solver() -> Any:
     """IK of a Panda of its own (a SAPIEN scene without objects): ``ik(T_base_tcp, q_init) -> (q, ok)``."""
-    from datagen.vulkan import configure_vulkan
+    from sim.vulkan import configure_vulkan
 
     configure_vulkan()
     import sapien

@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 import trimesh
 
-from datagen import workcell as wc
-from datagen.assets import mesh_for
-from datagen.config import SceneConfig, ViewConfig
-from datagen.scene import SceneSpec, sample_scene
 from geometry.transforms import invert_transform, transform_points
+from sim import workcell as wc
+from sim.assets import mesh_for
+from sim.records import SceneSpec
+from sim.sampling import SceneConfig, ViewConfig, sample_scene
 
 
 @pytest.fixture(scope="module")

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from datagen.depth_noise import apply_depth_noise, axial_sigma
+from sim.depth_noise import apply_depth_noise, axial_sigma
 
 
 def test_none_is_an_exact_copy() -> None:

@@ -1,88 +1,56 @@
-"""Scene descriptions (plain data) and the seeded scene sampler.
+"""The seeded scene sampler: random workstation tables, settled by PhysX, as :class:`sim.records.SceneSpec`.
 
-A :class:`SceneSpec` says everything a renderer needs and nothing about how to
-render: object shapes and sizes (rebuilt by :func:`datagen.assets.mesh_for`),
-their world poses, materials, lights, camera views and the robot's joint
-positions.  It is produced by :func:`sample_scene`, which lets PhysX settle the
-loose objects, and consumed by any renderer (:mod:`datagen.render_sapien`).
+:func:`sample_scene` draws the workcell's jittered materials, clamps on and off
+the rails, distractors, the bin (on the right or the left of the object zone),
+lights, camera views and the robot's joints, from a generator of its own per
+``(seed, scene_id)``, and lets PhysX settle the loose objects.  The dataset
+generator, calibration captures, the demo, its benchmark and the recorder all
+draw their tables here.  Frames: world = robot base, z up, metres.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 import shapely.geometry as sg
 
-from datagen import robot
-from datagen import workcell as wc
-from datagen.assets import TEXTURE_VARIANTS
-from datagen.config import SceneConfig, ViewConfig
-from datagen.physics import settle
 from geometry.camera import look_at
 from geometry.quaternions import matrix_from_quaternion
 from geometry.transforms import rotation_about_axis, rotation_about_z, transform_from
-
-CATEGORIES: tuple[dict[str, Any], ...] = ({"id": 1, "name": "clamp_on_rail"}, {"id": 2, "name": "clamp_off_rail"})
-"""COCO categories of the dataset (ids are part of the output contract)."""
-
-
-@dataclass(frozen=True)
-class Material:
-    """Surface appearance: base colour (linear RGBA), roughness, metallic, optional texture."""
-
-    rgba: tuple[float, float, float, float]
-    roughness: float = 0.6
-    metallic: float = 0.0
-    texture: str | None = None  # name for datagen.assets.texture_path
-    uv_scale: float = 0.0  # metres per texture repeat (planar xy projection)
+from sim import robot
+from sim import workcell as wc
+from sim.assets import TEXTURE_VARIANTS, mesh_for
+from sim.physics import settle
+from sim.records import Lighting, Material, ObjectSpec, SceneSpec, View
+from sim.workcell import CameraModel
 
 
 @dataclass(frozen=True)
-class ObjectSpec:
-    """One rigid object of a scene."""
+class SceneConfig:
+    """What a sampled scene contains."""
 
-    name: str  # unique within the scene
-    shape: str  # see datagen.assets.mesh_for
-    size: tuple[float, ...]
-    T_world_object: np.ndarray  # (4, 4)
-    material: Material
-    category: str | None = None  # clamp_on_rail | clamp_off_rail | None (not labelled)
-    static: bool = True  # part of the fixed workcell (not moved by physics)
-
-
-@dataclass(frozen=True)
-class Lighting:
-    """Ambient plus one directional light and optional point lights (linear RGB intensities)."""
-
-    ambient: tuple[float, float, float]
-    sun_direction: tuple[float, float, float]  # direction the light travels, world frame
-    sun_color: tuple[float, float, float]
-    points: tuple[tuple[tuple[float, float, float], tuple[float, float, float]], ...] = ()  # (position, colour)
+    min_clamps: int = 1  # clamps per scene, at least
+    max_clamps: int = 8  # clamps per scene, at most
+    p_on_rail: float = 0.5  # probability that a clamp sits in a rail hole
+    min_distractors: int = 1  # unlabelled distractor objects per scene, at least
+    max_distractors: int = 6  # ... at most
+    p_bin: float = 0.9  # probability that the bin is on the table
+    robot_jitter: float = 0.25  # std of the robot's joint offsets from home, rad
+    settle_time: float = 1.5  # longest simulated settling time for loose objects, s
 
 
 @dataclass(frozen=True)
-class View:
-    """One camera view: OpenCV intrinsics and pose."""
+class ViewConfig:
+    """How camera views are sampled around the point of interest (mean clamp position)."""
 
-    K: np.ndarray  # (3, 3)
-    T_world_camera: np.ndarray  # (4, 4), OpenCV camera frame
-    width: int
-    height: int
-    name: str = "sampled"  # sampled | workstation
-
-
-@dataclass(frozen=True)
-class SceneSpec:
-    """A whole scene: objects, lights, views, robot configuration."""
-
-    scene_id: int
-    objects: tuple[ObjectSpec, ...]
-    lighting: Lighting
-    views: tuple[View, ...]
-    robot_qpos: np.ndarray  # (9,)
-    dropped: dict[str, int] = field(default_factory=dict)  # objects removed while sampling, by reason
+    camera: CameraModel = field(default_factory=CameraModel)
+    include_workstation: bool = True  # view 0 of every scene is the fixed workstation camera
+    elevation_deg: tuple[float, float] = (25.0, 75.0)  # above the table plane
+    azimuth_deg: tuple[float, float] = (-150.0, 150.0)  # about world z, 0 = looking from +x back at the robot
+    radius: tuple[float, float] = (0.7, 1.4)  # camera distance to the point of interest, m
+    target_jitter: float = 0.08  # std of the look-at point around the point of interest, m
+    roll_deg: float = 5.0  # std of the camera roll about its optical axis, degrees
 
 
 def scene_rng(seed: int, scene_id: int) -> np.random.Generator:
@@ -141,7 +109,6 @@ def rail_strips(margin: float) -> list[sg.Polygon]:
 
 def footprint(shape: str, size: tuple[float, ...], T: np.ndarray) -> sg.Polygon:
     """Conservative top-view footprint of an object at pose T (a circle of its xy radius for tilted objects)."""
-    from datagen.assets import mesh_for
 
     pts = mesh_for(shape, size).vertices @ T[:3, :3].T + T[:3, 3]
     return sg.MultiPoint([tuple(p) for p in pts[:, :2]]).convex_hull
@@ -214,7 +181,6 @@ def _spawn_loose(
     rng: np.random.Generator, shape: str, size: tuple[float, ...], taken: list[sg.Polygon], keepout: list[sg.Polygon]
 ) -> np.ndarray | None:
     """A collision-free drop pose above the table for a loose object, or None if the table is full."""
-    from datagen.assets import mesh_for
 
     mesh = mesh_for(shape, size)
     for _ in range(60):
@@ -279,7 +245,7 @@ def sample_scene(
     """Sample one workstation scene and let its loose objects come to rest.
 
     The scene depends only on ``(seed, scene_id)``, the configs and ``bin_side``
-    (:data:`datagen.workcell.BIN_SIDES`; the data sets keep the bin on the right).
+    (:data:`sim.workcell.BIN_SIDES`; the data sets keep the bin on the right).
     A scene with the bin on the left draws the same numbers as its right-hand twin,
     with the bin's y and yaw mirrored.
     """

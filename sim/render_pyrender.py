@@ -1,9 +1,9 @@
 """Render scene descriptions with pyrender (OpenGL through EGL): a second, independent renderer.
 
-It draws exactly the same :class:`~datagen.scene.SceneSpec` as
-:mod:`datagen.render_sapien` and returns the same :class:`Frame`, so it serves
+It draws exactly the same :class:`~sim.records.SceneSpec` as
+:mod:`sim.render_sapien` and returns the same :class:`Frame`, so it serves
 both as the fallback where no Vulkan device exists and as a check of the
-camera conventions (tests/datagen/test_render_pyrender.py requires the two
+camera conventions (tests/sim/test_render_pyrender.py requires the two
 renderers' masks and depths to agree).
 
 pyrender conventions handled here and nowhere else:
@@ -33,12 +33,12 @@ from typing import Any
 
 import numpy as np
 
-from datagen import assets, robot
-from datagen.render_sapien import Frame
-from datagen.scene import Lighting, Material, SceneSpec, View
-from datagen.workcell import CameraModel
 from geometry.camera import T_OPENCV_OPENGL
 from geometry.transforms import transform_from
+from sim import assets, robot
+from sim.records import Lighting, Material, SceneSpec, View
+from sim.render_sapien import Frame
+from sim.workcell import CameraModel
 
 DEPTH_SAMPLE_OFFSET = (-0.125, 0.375)
 """Principal-point shift (px) of the depth pass: minus the offset of sample 0 of the standard 4x MSAA

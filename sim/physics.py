@@ -2,14 +2,10 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import numpy as np
 
-from datagen.assets import collision_parts
-
-if TYPE_CHECKING:
-    from datagen.scene import ObjectSpec
+from sim.assets import collision_parts
+from sim.records import ObjectSpec
 
 TIMESTEP = 1.0 / 240.0
 """Physics step (s)."""

@@ -2,7 +2,7 @@
 
 One :class:`SapienRenderer` per process: it owns one SAPIEN scene holding the
 robot, the lights and one camera, and swaps the scene's objects for every new
-:class:`~datagen.scene.SceneSpec`, so the 3-9 s shader compilation of the
+:class:`~sim.records.SceneSpec`, so the 3-9 s shader compilation of the
 first frame is paid once per process.
 
 SAPIEN conventions handled here and nowhere else:
@@ -11,7 +11,7 @@ SAPIEN conventions handled here and nowhere else:
   ``T_world_entity = T_world_camera @ T_CAMERA_ENTITY`` with the OpenCV camera;
 - ``set_perspective_parameters`` takes the principal point in pixel-edge
   coordinates, ``cx_sapien = cx_opencv + 0.5`` (checked by
-  tests/datagen/test_render_sapien.py);
+  tests/sim/test_render_sapien.py);
 - ``Position`` holds OpenGL camera coordinates, metric depth is ``-z``;
 - ``Segmentation`` channel 1 is the entity's ``per_scene_id`` (0 = background).
 """
@@ -23,10 +23,10 @@ from typing import Any
 
 import numpy as np
 
-from datagen import assets, robot
-from datagen.scene import Lighting, ObjectSpec, SceneSpec, View
-from datagen.vulkan import configure_vulkan
-from datagen.workcell import CameraModel
+from sim import assets, robot
+from sim.records import Lighting, ObjectSpec, SceneSpec, View
+from sim.vulkan import configure_vulkan
+from sim.workcell import CameraModel
 
 T_CAMERA_ENTITY = np.array([[0.0, -1.0, 0.0, 0.0], [0.0, 0.0, -1.0, 0.0], [1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]])
 """Maps SAPIEN camera-entity coordinates (x forward, y left, z up) into OpenCV camera coordinates."""

@@ -2,14 +2,14 @@
 
 Every mesh is expressed in its object frame and built from a shape name and a
 size tuple, so that any renderer can rebuild exactly the same geometry from a
-scene description (:mod:`datagen.scene`).  Textures are generated once per
+scene description (:mod:`sim.sampling`).  Textures are generated once per
 machine into ``assets/generated/textures`` (PNG) and reused.
 
 Object frames
 -------------
 - ``clamp``: origin at the centre of the bottom face of the base block, x along
   the long axis (lever at +x, knob at -x), z up; the peg points down along -z
-  from the origin.  Dimensions in :mod:`datagen.workcell`.
+  from the origin.  Dimensions in :mod:`sim.workcell`.
 - ``box`` (sx, sy, sz), ``cylinder`` (radius, height), ``cone`` (radius,
   height), ``capsule`` (radius, length): origin at the centre of the bottom
   face, z up.  ``sphere`` (radius,): origin at the centre.
@@ -30,8 +30,8 @@ import numpy as np
 import shapely.geometry as sg
 import trimesh
 
-from datagen import workcell as wc
-from datagen.io import write_png_atomic
+from common.images import write_png_atomic
+from sim import workcell as wc
 
 ASSET_DIR = Path(__file__).resolve().parents[1] / "assets"
 GENERATED_DIR = ASSET_DIR / "generated"

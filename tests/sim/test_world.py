@@ -5,13 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from datagen import robot
-from datagen.config import SceneConfig, ViewConfig
-from datagen.scene import sample_scene
 from demo.motion import joint_path, segment_times, straight_line
 from demo.teacher import lifted
-from demo.world import World
 from pose.grasp import grasp_of_transform
+from sim import robot
+from sim.sampling import SceneConfig, ViewConfig, sample_scene
+from sim.world import World
 
 
 @pytest.fixture(scope="module")

@@ -5,15 +5,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from datagen.render_sapien import read_depth, set_camera_view
-from datagen.workcell import CameraModel
 from geometry.camera import T_OPENCV_OPENGL, backproject, look_at, project
 from geometry.transforms import transform_points
+from sim.render_sapien import read_depth, set_camera_view
+from sim.workcell import CameraModel
 
 
 @pytest.fixture(scope="module")
 def rendered() -> tuple:
-    from datagen.vulkan import configure_vulkan
+    from sim.vulkan import configure_vulkan
 
     configure_vulkan()
     import sapien

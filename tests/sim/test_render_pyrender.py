@@ -5,11 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from datagen.config import SceneConfig, ViewConfig
-from datagen.render_pyrender import PyrenderRenderer
-from datagen.render_sapien import SapienRenderer
-from datagen.scene import sample_scene
-from datagen.workcell import CameraModel
+from sim.render_pyrender import PyrenderRenderer
+from sim.render_sapien import SapienRenderer
+from sim.sampling import SceneConfig, ViewConfig, sample_scene
+from sim.workcell import CameraModel
 
 
 @pytest.mark.slow
@@ -37,10 +36,11 @@ def test_sapien_and_pyrender_agree_on_masks_and_depth() -> None:
 
 
 def test_pyrender_depth_of_the_table_top_is_exact() -> None:
-    from datagen.robot import HOME_QPOS
-    from datagen.scene import Lighting, ObjectSpec, SceneSpec, View, workcell_objects
     from geometry.camera import backproject, look_at
     from geometry.transforms import transform_points
+    from sim.records import Lighting, ObjectSpec, SceneSpec, View
+    from sim.robot import HOME_QPOS
+    from sim.sampling import workcell_objects
 
     model = CameraModel(width=160, height=120)
     table = workcell_objects(np.random.default_rng(0))[0]
