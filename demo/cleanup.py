@@ -9,8 +9,12 @@ One attempt (:meth:`Cleanup.attempt`):
 
 1. look from home: detections above ``min_score``, and weaker ones down to
    ``confirm_score`` when the pose fit confirms them (:func:`plausible`); a
-   detection whose depth points do not fit the clamp model is refused either
-   way;
+   detection whose depth points do not fit the clamp model, or where the
+   fitted clamp would hide surfaces the camera sees (a smaller object), is
+   refused either way.  Looks remember each other: a strong detection where an
+   earlier look kept a clamp needs only a looser fit (depth noise varies from
+   look to look), and a weak one that fits as well as a strong one must at the
+   same place in the look before is taken too;
 2. the target is the clamp nearest the robot base (the arm then never reaches
    over an unpicked clamp), skipping clamps given up;
 3. the whole pick, lift and place is planned and checked by IK
@@ -64,6 +68,9 @@ class LookConfig:
     min_points: int = 25  # depth points on the object
     confirm_residual: float = 0.0018  # the stricter residual a weak detection must meet, m
     confirm_inliers: float = 0.8  # ... and the stricter fraction of points on the surface
+    max_fit_score: float = 0.011  # pose fit score (m: truncated distance + see-through penalty) of a clamp, at most
+    track_residual: float = 0.003  # a strong detection where an earlier look kept a clamp: the looser residual, m
+    track_inliers: float = 0.6  # ... and the looser fraction of points on the surface
 
 
 def fit_summary(pose: ObjectPose) -> dict[str, float]:
@@ -75,12 +82,35 @@ def fit_summary(pose: ObjectPose) -> dict[str, float]:
     }
 
 
-def plausible(pose: ObjectPose, cfg: LookConfig) -> bool:
-    """True when a detection's depth points fit the clamp model well enough to act on it."""
-    strong = pose.score >= cfg.min_score
-    residual = cfg.max_residual if strong else cfg.confirm_residual
-    inliers = cfg.min_inliers if strong else cfg.confirm_inliers
-    return pose.n_points >= cfg.min_points and pose.residual <= residual and pose.info["inliers"] >= inliers
+def fits(pose: ObjectPose, cfg: LookConfig, residual: float, inliers: float) -> bool:
+    """True when the depth points fit the clamp model: enough points, RMS residual (m) and inlier fraction."""
+    see_through = float(pose.info.get("fit_score", 0.0)) > cfg.max_fit_score
+    return (
+        pose.n_points >= cfg.min_points
+        and not see_through
+        and pose.residual <= residual
+        and pose.info["inliers"] >= inliers
+    )
+
+
+def plausible(pose: ObjectPose, cfg: LookConfig, kept_here: bool = False, fitted_here: bool = False) -> bool:
+    """True when a detection's depth points fit the clamp model well enough to act on it.
+
+    ``kept_here``: an earlier look kept a clamp at this place; ``fitted_here``: the look before saw a
+    detection at this place that fits as well as a strong detection must.
+    """
+    if pose.score >= cfg.min_score:
+        if kept_here:
+            return fits(pose, cfg, cfg.track_residual, cfg.track_inliers)
+        return fits(pose, cfg, cfg.max_residual, cfg.min_inliers)
+    if fitted_here:
+        return fits(pose, cfg, cfg.max_residual, cfg.min_inliers)
+    return fits(pose, cfg, cfg.confirm_residual, cfg.confirm_inliers)
+
+
+def near(p: np.ndarray, places: list[np.ndarray]) -> bool:
+    """True when the point (3,) lies within :data:`SAME_CLAMP_M` of one of ``places`` (m)."""
+    return any(np.linalg.norm(q - p) < SAME_CLAMP_M for q in places)
 
 
 @dataclass
@@ -120,16 +150,25 @@ class Cleanup:
         self.targeted: set[str] = set()  # true clamps aimed at (accounting only)
         self.frames: list[dict[str, Any]] = []  # per look, for the picture and the recording
         self.looks: list[dict[str, Any]] = []  # per look, what was seen against the truth (for the report)
+        self.kept_places: list[np.ndarray] = []  # where any look kept a clamp estimate (3,), m
+        self.fitted_places: list[np.ndarray] = []  # where the last look saw a detection that fits well, m
 
     # ------------------------------------------------------------- looking
     def look(self) -> list[ObjectPose]:
         """Clamp estimates from one capture at home, refused when their points do not fit a clamp."""
         capture = self.world.capture()
         poses, skipped = self.perception.estimate_detailed(capture, self.look_cfg.confirm_score)
-        kept = [p for p in poses if plausible(p, self.look_cfg)]
-        self.looks.append(
-            accounting.look_summary(poses, [plausible(p, self.look_cfg) for p in poses], skipped, self.world)
-        )
+        cfg = self.look_cfg
+        places = [p.T_base_object[:3, 3] for p in poses]
+        ok = [plausible(p, cfg, near(q, self.kept_places), near(q, self.fitted_places)) for p, q in zip(poses, places)]
+        kept = [p for p, k in zip(poses, ok) if k]
+        self.kept_places += [q for q, k in zip(places, ok) if k]
+        self.fitted_places = [
+            q
+            for p, q, k in zip(poses, places, ok)
+            if not k and fits(p, cfg, cfg.max_residual, cfg.min_inliers) and self.on_table(q)
+        ]
+        self.looks.append(accounting.look_summary(poses, ok, skipped, self.world))
         self.frames.append(
             {
                 "rgb": capture.rgb,
@@ -140,15 +179,14 @@ class Cleanup:
                 "estimated": [p.T_base_object for p in kept],
                 "truth": {n: self.world.pose_of(n) for n in self.world.on_table()},
                 "plans": {},
-                "refused": [p for p in poses if not plausible(p, self.look_cfg)],
+                "refused": [p for p, k in zip(poses, ok) if not k],
             }
         )
-        return [
-            p
-            for p in kept
-            if not self.world.over_bin(p.T_base_object[:3, 3], margin=-BIN_WALL)
-            and not self.memory.abandoned(p.T_base_object[:3, 3])
-        ]
+        return [p for p in kept if self.on_table(p.T_base_object[:3, 3])]
+
+    def on_table(self, p: np.ndarray) -> bool:
+        """True when an estimated position (3,) is a clamp still to clear: not in the bin, not given up."""
+        return not self.world.over_bin(p, margin=-BIN_WALL) and not self.memory.abandoned(p)
 
     # -------------------------------------------------------------- acting
     def go_home(self) -> None:
@@ -256,6 +294,8 @@ class Cleanup:
         self.go_home()
         for _ in range(max_attempts):
             poses = self.look()
+            if not poses and self.fitted_places:
+                poses = self.look()  # weak detections that fit well: a second look takes them or not
             if not poses:
                 break
             attempts.append(self.attempt(self.choose(poses)))
