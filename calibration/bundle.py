@@ -150,6 +150,102 @@ def _inlier_mask(r: FloatArray, sigma: float, config: BundleConfig) -> BoolArray
     return np.asarray(keep)
 
 
+@dataclass(frozen=True)
+class _Problem:
+    """The least-squares problem of :func:`bundle_adjust`: data, starting point and settings.
+
+    ``x`` is ``(dx (6), dy (6))`` for X and Y, then with a distortion model
+    ``(a_x, a_y, d_cx, d_cy)`` and the model's coefficient changes (see the module docstring).
+    """
+
+    g: FloatArray  # (n, 4, 4) T_base_gripper
+    obs: FloatArray  # (n, m, 2) detected corners, px
+    P: FloatArray  # (m, 3) board corners, m
+    K0: FloatArray  # (3, 3) starting intrinsics
+    d_in: FloatArray  # (>= 5,) starting distortion
+    X0: FloatArray  # (4, 4) starting T_base_camera
+    Y0: FloatArray  # (4, 4) starting T_gripper_board
+    config: BundleConfig
+
+    def camera(self, x: FloatArray, model: str | None) -> tuple[FloatArray, FloatArray]:
+        """K (3, 3) and distortion at ``x``; the starting ones when ``model`` is None (intrinsics held)."""
+        if model is None:
+            return self.K0, self.d_in
+        Kd = self.K0.copy()
+        Kd[0, 0] *= 1.0 + x[12]
+        Kd[1, 1] *= 1.0 + x[13]
+        Kd[0, 2] += x[14]
+        Kd[1, 2] += x[15]
+        dd = self.d_in.copy()
+        dd[:5] = 0.0
+        terms = list(DISTORTION_TERMS[model])
+        dd[terms] = self.d_in[terms] + x[16:]
+        return Kd, dd
+
+    def residuals(self, x: FloatArray, model: str | None) -> FloatArray:
+        """Reprojection residuals (n, m, 2) of every corner, px."""
+        Kd, dd = self.camera(x, model)
+        X, Y = perturb(self.X0, x[:6]), perturb(self.Y0, x[6:12])
+        return project_views(X, Y, self.g, self.P, Kd, dd) - self.obs
+
+    def solve(self, x0: FloatArray, model: str | None, mask: BoolArray, loss: str) -> OptimizeResult:
+        """``least_squares`` over the corners in ``mask`` (n, m) from ``x0``."""
+        fun: Callable[[FloatArray], FloatArray] = lambda x: self.residuals(x, model)[mask].ravel()  # noqa: E731
+        cfg = self.config
+        return least_squares(
+            fun,
+            x0,
+            loss=loss,
+            f_scale=cfg.f_scale_px,
+            x_scale="jac",
+            ftol=1e-12,
+            xtol=1e-12,
+            gtol=1e-12,
+            max_nfev=cfg.max_nfev,
+        )
+
+
+def _reject(pb: _Problem, sol: OptimizeResult, model: str | None) -> tuple[OptimizeResult, BoolArray, int, str]:
+    """Steps 2-3 of the module docstring: leave out corners past ``reject_sigma`` and refit, until stable.
+
+    Returns the last fit, the kept corners (n, m), the number of fits and a note for the message.
+    """
+    cfg = pb.config
+    mask: BoolArray = np.ones(pb.obs.shape[:2], dtype=bool)
+    rounds, note = 1, ""
+    if cfg.reject_sigma <= 0:
+        return sol, mask, rounds, note
+    for _ in range(cfg.max_rounds):
+        r = pb.residuals(sol.x, model)
+        sigma = MAD_TO_SIGMA * float(np.median(np.abs(r[mask])))
+        new = _inlier_mask(r, sigma, cfg)
+        if new.sum() < 0.5 * new.size:
+            note = f"; rejection refused: it would leave {int(new.sum())} of {new.size} corners"
+            new = mask
+        if rounds > 1 and np.array_equal(new, mask):
+            break
+        mask = new
+        sol, rounds = pb.solve(sol.x, model, mask, "linear"), rounds + 1
+    return sol, mask, rounds, note
+
+
+def _choose_model(
+    pb: _Problem, models: list[str], sol: OptimizeResult, mask: BoolArray
+) -> tuple[str, OptimizeResult, dict[str, float]]:
+    """The distortion model of lowest BIC, its fit, and every candidate's BIC (the largest was fitted as ``sol``)."""
+    # every candidate on the same corners with the same loss as the last fit; 2 * cost = chi^2 for plain LSQ
+    loss = "linear" if pb.config.reject_sigma > 0 else pb.config.loss
+    n_res = 2 * int(mask.sum())
+    s2 = max(2.0 * float(sol.cost) / max(1, n_res - sol.x.size), 1e-300)
+    fits: dict[str, OptimizeResult] = {models[-1]: sol}
+    for name in models[:-1]:
+        keep = np.r_[np.arange(16), 16 + np.arange(len(DISTORTION_TERMS[name]))]
+        fits[name] = pb.solve(sol.x[keep], name, mask, loss)
+    bic = {name: 2.0 * float(fits[name].cost) / s2 + fits[name].x.size * np.log(n_res) for name in models}
+    model = min(models, key=lambda k: bic[k])  # ties: the smaller model (listed first)
+    return model, fits[model], bic
+
+
 def bundle_adjust(
     T_base_gripper: FloatArray,
     corners: FloatArray,
@@ -175,86 +271,44 @@ def bundle_adjust(
     T_base_camera, T_gripper_board : ndarray, shape (4, 4)
         Starting point (the chosen closed-form method).
     """
-    g = np.asarray(T_base_gripper, dtype=np.float64)
-    obs = np.asarray(corners, dtype=np.float64)
-    P = np.asarray(object_points, dtype=np.float64)
-    K0 = np.asarray(K, dtype=np.float64)
     flat = np.asarray(dist, dtype=np.float64).ravel()
     d_in = np.zeros(max(5, flat.size))
     d_in[: flat.size] = flat
-    n, m = obs.shape[:2]
+    pb = _Problem(
+        np.asarray(T_base_gripper, dtype=np.float64),
+        np.asarray(corners, dtype=np.float64),
+        np.asarray(object_points, dtype=np.float64),
+        np.asarray(K, dtype=np.float64),
+        d_in,
+        np.asarray(T_base_camera, dtype=np.float64),
+        np.asarray(T_gripper_board, dtype=np.float64),
+        config,
+    )
     models = candidate_models(d_in, config.distortion) if config.intrinsics else []
-
-    def camera(x: FloatArray, model: str | None) -> tuple[FloatArray, FloatArray]:
-        if model is None:
-            return K0, d_in
-        Kd = K0.copy()
-        Kd[0, 0] *= 1.0 + x[12]
-        Kd[1, 1] *= 1.0 + x[13]
-        Kd[0, 2] += x[14]
-        Kd[1, 2] += x[15]
-        dd = d_in.copy()
-        dd[:5] = 0.0
-        terms = list(DISTORTION_TERMS[model])
-        dd[terms] = d_in[terms] + x[16:]
-        return Kd, dd
-
-    def residuals(x: FloatArray, model: str | None) -> FloatArray:
-        Kd, dd = camera(x, model)
-        return project_views(perturb(T_base_camera, x[:6]), perturb(T_gripper_board, x[6:12]), g, P, Kd, dd) - obs
-
-    def solve(x0: FloatArray, model: str | None, mask: BoolArray, loss: str) -> OptimizeResult:
-        fun: Callable[[FloatArray], FloatArray] = lambda x: residuals(x, model)[mask].ravel()  # noqa: E731
-        return least_squares(
-            fun,
-            x0,
-            loss=loss,
-            f_scale=config.f_scale_px,
-            x_scale="jac",
-            ftol=1e-12,
-            xtol=1e-12,
-            gtol=1e-12,
-            max_nfev=config.max_nfev,
-        )
-
     model = models[-1] if models else None
-    x = np.zeros(12 + (4 + len(DISTORTION_TERMS[model]) if model else 0))
-    r_start = residuals(x, model)
-    mask: BoolArray = np.ones((n, m), dtype=bool)
-    sol = solve(x, model, mask, config.loss)
-    x, rounds, note = sol.x, 1, ""
-    if config.reject_sigma > 0:
-        for _ in range(config.max_rounds):
-            r = residuals(x, model)
-            sigma = MAD_TO_SIGMA * float(np.median(np.abs(r[mask])))
-            new = _inlier_mask(r, sigma, config)
-            if new.sum() < 0.5 * new.size:
-                note = f"; rejection refused: it would leave {int(new.sum())} of {new.size} corners"
-                new = mask
-            if rounds > 1 and np.array_equal(new, mask):
-                break
-            mask = new
-            sol = solve(x, model, mask, "linear")
-            x, rounds = sol.x, rounds + 1
-
+    x0 = np.zeros(12 + (4 + len(DISTORTION_TERMS[model]) if model else 0))
+    r_start = pb.residuals(x0, model)
+    first = pb.solve(x0, model, np.ones(pb.obs.shape[:2], dtype=bool), config.loss)
+    sol, mask, rounds, note = _reject(pb, first, model)
     bic: dict[str, float] = {}
     if len(models) > 1:
-        # every candidate on the same corners with the same loss as the last fit; 2 * cost = chi^2 for plain LSQ
-        loss = "linear" if config.reject_sigma > 0 else config.loss
-        n_res = 2 * int(mask.sum())
-        s2 = max(2.0 * float(sol.cost) / max(1, n_res - x.size), 1e-300)
-        fits: dict[str, OptimizeResult] = {models[-1]: sol}
-        for name in models[:-1]:
-            keep = np.r_[np.arange(16), 16 + np.arange(len(DISTORTION_TERMS[name]))]
-            fits[name] = solve(x[keep], name, mask, loss)
-        for name in models:
-            bic[name] = 2.0 * float(fits[name].cost) / s2 + fits[name].x.size * np.log(n_res)
-        model = min(models, key=lambda k: bic[k])  # ties: the smaller model (listed first)
-        sol = fits[model]
-        x = sol.x
+        model, sol, bic = _choose_model(pb, models, sol, mask)
+    return _result(pb, sol, model, mask, r_start, rounds, note, bic)
 
-    r = residuals(x, model)
-    r0 = r_start[mask]
+
+def _result(
+    pb: _Problem,
+    sol: OptimizeResult,
+    model: str | None,
+    mask: BoolArray,
+    r_start: FloatArray,
+    rounds: int,
+    note: str,
+    bic: dict[str, float],
+) -> BundleResult:
+    """The :class:`BundleResult` of the final fit: poses, intrinsics, residual statistics, kept corners."""
+    x = sol.x
+    r = pb.residuals(x, model)
     rk = r[mask]
     dof = max(1, rk.size - x.size)
     # per view over its kept corners (over all of them for a view left out whole)
@@ -263,11 +317,11 @@ def bundle_adjust(
     kept = np.where(any_kept[:, None], mask, True)
     per_view = np.sqrt(np.sum(sq * kept, axis=1) / np.sum(kept, axis=1))
     sig_r, sig_t = covariance_sigmas(sol.jac, sol.fun)
-    K1, d1 = camera(x, model)
+    K1, d1 = pb.camera(x, model)
     return BundleResult(
-        perturb(T_base_camera, x[:6]),
-        perturb(T_gripper_board, x[6:12]),
-        float(np.sqrt(np.mean(np.sum(r0**2, axis=-1)))),
+        perturb(pb.X0, x[:6]),
+        perturb(pb.Y0, x[6:12]),
+        float(np.sqrt(np.mean(np.sum(r_start[mask] ** 2, axis=-1)))),
         float(np.sqrt(np.mean(np.sum(rk**2, axis=-1)))),
         per_view,
         sig_r,
