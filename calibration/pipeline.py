@@ -20,7 +20,7 @@ from tqdm import tqdm
 
 from calibration.board import Chessboard
 from calibration.board_pose import BoardPose, BoardPoseConfig, board_pose, solve_pnp
-from calibration.bundle import BundleConfig, bundle_adjust
+from calibration.bundle import BundleConfig, BundleResult, bundle_adjust
 from calibration.corners import DetectorConfig, detect_corners, list_images, read_image
 from calibration.errors import CalibrationError
 from calibration.handeye import (
@@ -159,6 +159,94 @@ def _residuals(g: FloatArray, c: FloatArray, X: FloatArray, Y: FloatArray, pts: 
     return {"point_mm": point, "rotation_deg": rot, "translation_mm": trans}
 
 
+@dataclass
+class _Views:
+    """The images of a hand-eye run with their robot poses, corners and board poses, and which are usable."""
+
+    files: list[Path]
+    T_base_gripper: FloatArray  # (n_files, 4, 4)
+    camera: dict[str, Any]  # load_camera's K, dist, image_size
+    image_size: tuple[int, int]
+    corners: dict[str, FloatArray | None]  # per file name
+    board_poses: dict[int, BoardPose]  # per file index where the board was found
+    views: dict[str, Any]  # the report's per-view entries
+    used: list[int]  # indices of the usable files
+    warnings: list[str]
+
+
+def _load_views(
+    images: str | os.PathLike[str],
+    robot_poses: str | os.PathLike[str],
+    camera: str | os.PathLike[str],
+    board: Chessboard,
+    detector: DetectorConfig | None,
+    pose_check: BoardPoseConfig,
+    progress: bool,
+) -> _Views:
+    """Read images, robot poses and intrinsics, detect the board, and keep the views whose board pose is sound."""
+    files = list_images(images)
+    names, T_bg_all = load_robot_poses(robot_poses)
+    T_bg_all = pair_images_with_poses(files, names, T_bg_all)
+    cam = load_camera(camera)
+    det = detect_all(files, board, detector, progress)
+    if cam["image_size"] is not None and tuple(cam["image_size"]) != det.image_size:
+        w, h = cam["image_size"]
+        raise CalibrationError(
+            f"the images are {det.image_size[0]}x{det.image_size[1]} but {camera} was calibrated at {w}x{h}"
+        )
+    if not any(det.corners[f.name] is not None for f in files):
+        raise CalibrationError(
+            f"the {board.cols}x{board.rows} board was found in none of the {len(files)} images; "
+            "check --board: it must count the INNER corners, columns x rows (a board of 10x7 squares is 9x6)"
+        )
+    obj = board.object_points()
+    views: dict[str, Any] = {}
+    used: list[int] = []
+    poses: dict[int, BoardPose] = {}
+    for i, f in enumerate(files):
+        c = det.corners[f.name]
+        if c is None:
+            views[f.name] = {"used": False, "reason": "board not found"}
+            continue
+        bp = board_pose(c, obj, cam["K"], cam["dist"], det.image_size, pose_check)
+        poses[i] = bp
+        views[f.name] = {"used": bp.agree, "reason": bp.message, "pnp": bp.as_dict()}
+        if bp.agree:
+            used.append(i)
+    warnings = [f"{f.name}: rejected, {v['reason']}" for f in files if not (v := views[f.name])["used"]]
+    if len(used) < MIN_VIEWS:
+        raise CalibrationError(
+            f"only {len(used)} usable views (board found and OpenCV/pycolmap poses agree) of {len(files)}; "
+            f"at least {MIN_VIEWS} are needed"
+        )
+    return _Views(files, T_bg_all, cam, det.image_size, det.corners, poses, views, used, warnings)
+
+
+def _note_bundle(v: _Views, ref: BundleResult, refined: bool, intrinsics: bool) -> list[int]:
+    """Record the bundle adjustment in the views and warnings; returns the used views it left out whole."""
+    used_names = [v.files[i].name for i in v.used]
+    dropped = ref.dropped_views if refined else []
+    if dropped:
+        v.warnings.append(
+            "bundle adjustment left out whole views (most of their corners far off the others' model: a wrong "
+            "robot pose or detection?): " + ", ".join(used_names[i] for i in dropped)
+        )
+    if refined and intrinsics:
+        v.warnings.append(
+            "the intrinsics were refined with the hand-eye chain: use camera_refined (K, dist) of this file together "
+            "with its T_base_camera, not camera.json"
+        )
+    for i, (name, e) in enumerate(zip(used_names, ref.per_view_rms.tolist())):
+        entry = v.views[name]
+        entry["reprojection_rms_px"] = e
+        entry["corners_rejected"] = int((~ref.inliers[i]).sum())
+        entry["left_out_by_bundle_adjustment"] = i in dropped
+        if i in dropped:
+            entry["used"] = False
+            entry["reason"] = "left out by the bundle adjustment: its corners do not fit the other views"
+    return list(dropped)
+
+
 def run_handeye_images(
     images: str | os.PathLike[str],
     robot_poses: str | os.PathLike[str],
@@ -181,90 +269,60 @@ def run_handeye_images(
     handeye, pose_check, refine = handeye or HandEyeConfig(), pose_check or BoardPoseConfig(), refine or RefineConfig()
     if bundle is None:
         bundle = BundleConfig(intrinsics=refine.intrinsics, loss=refine.loss, f_scale_px=refine.f_scale_px)
-    files = list_images(images)
-    names, T_bg_all = load_robot_poses(robot_poses)
-    T_bg_all = pair_images_with_poses(files, names, T_bg_all)
-    cam = load_camera(camera)
-    det = detect_all(files, board, detector, progress)
-    if cam["image_size"] is not None and tuple(cam["image_size"]) != det.image_size:
-        w, h = cam["image_size"]
-        raise CalibrationError(
-            f"the images are {det.image_size[0]}x{det.image_size[1]} but {camera} was calibrated at {w}x{h}"
-        )
-    found = [f for f in files if det.corners[f.name] is not None]
-    if not found:
-        raise CalibrationError(
-            f"the {board.cols}x{board.rows} board was found in none of the {len(files)} images; "
-            "check --board: it must count the INNER corners, columns x rows (a board of 10x7 squares is 9x6)"
-        )
-    K, dist = cam["K"], cam["dist"]
-    obj = board.object_points()
-    views: dict[str, Any] = {}
-    used: list[int] = []
-    poses: dict[int, BoardPose] = {}
-    for i, f in enumerate(files):
-        c = det.corners[f.name]
-        if c is None:
-            views[f.name] = {"used": False, "reason": "board not found"}
-            continue
-        bp = board_pose(c, obj, K, dist, det.image_size, pose_check)
-        poses[i] = bp
-        views[f.name] = {"used": bp.agree, "reason": bp.message, "pnp": bp.as_dict()}
-        if bp.agree:
-            used.append(i)
-    warnings = [f"{f.name}: rejected, {v['reason']}" for f in files if not (v := views[f.name])["used"]]
-    if len(used) < MIN_VIEWS:
-        raise CalibrationError(
-            f"only {len(used)} usable views (board found and OpenCV/pycolmap poses agree) of {len(files)}; "
-            f"at least {MIN_VIEWS} are needed"
-        )
-    g = T_bg_all[used]
-    c_poses = np.stack([poses[i].T_camera_board for i in used])
-    corners = np.stack([det.corners[files[i].name] for i in used])  # type: ignore[misc]
+    v = _load_views(images, robot_poses, camera, board, detector, pose_check, progress)
+    K, dist, obj, used = v.camera["K"], v.camera["dist"], board.object_points(), v.used
+    g = v.T_base_gripper[used]
+    c_poses = np.stack([v.board_poses[i].T_camera_board for i in used])
+    corners = np.stack([v.corners[v.files[i].name] for i in used])  # type: ignore[misc]
+    # solve: closed form, then the bundle adjustment, kept only when it lowers the reprojection error
     solution = calibrate_hand_eye(g, c_poses, obj, handeye, methods)
-    warnings += solution.warnings
+    v.warnings.extend(solution.warnings)
     X0, Y0 = solution.T_base_camera, solution.T_gripper_board
     ref = bundle_adjust(g, corners, obj, K, dist, X0, Y0, bundle)
     refined = ref.success and ref.rms <= ref.initial_rms + 1e-9
     if refined:
         X, Y = ref.T_base_camera, ref.T_gripper_board
     else:
-        warnings.append(f"refinement did not improve the reprojection error ({ref.message}); keeping {solution.best}")
+        v.warnings.append(f"refinement did not improve the reprojection error ({ref.message}); keeping {solution.best}")
         X, Y = X0, Y0
-    used_names = [files[i].name for i in used]
-    dropped = ref.dropped_views if refined else []
-    if dropped:
-        warnings.append(
-            "bundle adjustment left out whole views (most of their corners far off the others' model: a wrong "
-            "robot pose or detection?): " + ", ".join(used_names[i] for i in dropped)
-        )
-    if refined and bundle.intrinsics:
-        warnings.append(
-            "the intrinsics were refined with the hand-eye chain: use camera_refined (K, dist) of this file together "
-            "with its T_base_camera, not camera.json"
-        )
+    dropped = _note_bundle(v, ref, refined, bundle.intrinsics)
     K_out = ref.K if refined and bundle.intrinsics and ref.K is not None else K
     d_out = ref.dist if refined and bundle.intrinsics and ref.dist is not None else dist
     if K_out is not K:
         # the board poses under the refined intrinsics: the consistency residuals compare like with like
         c_poses = np.stack([solve_pnp(c, obj, K_out, d_out)[0] for c in corners])
-    per_view = dict(zip(used_names, ref.per_view_rms.tolist()))
-    for i, (name, e) in enumerate(per_view.items()):
-        views[name]["reprojection_rms_px"] = e
-        views[name]["corners_rejected"] = int((~ref.inliers[i]).sum())
-        views[name]["left_out_by_bundle_adjustment"] = i in dropped
-        if i in dropped:
-            views[name]["used"] = False
-            views[name]["reason"] = "left out by the bundle adjustment: its corners do not fit the other views"
     kept = [i for i in range(len(used)) if i not in dropped]
-    report = {
+    report = _handeye_report(v, solution, ref, refined and bundle.intrinsics, X, Y, X0, kept, g, c_poses, board)
+    report["camera"]["source"] = str(camera)
+    report["refined"] = refined
+    names = [v.files[i].name for i in used]
+    files = [v.files[i] for i in used]
+    return HandEyeRun(report, solution, ref, g, c_poses, names, corners, files, K_out, d_out, v.image_size, obj)
+
+
+def _handeye_report(
+    v: _Views,
+    solution: HandEyeSolution,
+    ref: BundleResult,
+    refined_intrinsics: bool,
+    X: FloatArray,
+    Y: FloatArray,
+    X0: FloatArray,
+    kept: list[int],
+    g: FloatArray,
+    c_poses: FloatArray,
+    board: Chessboard,
+) -> dict[str, Any]:
+    """handeye.json's content (``refined`` and the camera's ``source`` are filled in by the caller)."""
+    size = list(v.image_size)
+    return {
         "T_base_camera": X,
         "T_gripper_board": Y,
         "method": solution.best,
-        "refined": refined,
+        "refined": None,
         "methods": _method_table(solution),
         "residuals": {
-            **_residuals(g[kept], c_poses[kept], X, Y, obj),
+            **_residuals(g[kept], c_poses[kept], X, Y, board.object_points()),
             "reprojection_rms_px": ref.rms,
             "reprojection_rms_px_before_refinement": ref.initial_rms,
             "reprojection_rms_px_all_corners": ref.rms_all,
@@ -275,41 +333,20 @@ def run_handeye_images(
             "translation_mm": float(1000.0 * np.linalg.norm(X0[:3, 3] - X[:3, 3])),
         },
         "pairs_used": len(kept),
-        "pairs_total": len(files),
-        "views": views,
+        "pairs_total": len(v.files),
+        "views": v.views,
         "motion": solution.motion,
-        "warnings": warnings,
+        "warnings": v.warnings,
         "board": {"cols": board.cols, "rows": board.rows, "square": board.square},
-        "camera": {"K": K, "dist": dist, "image_size": list(det.image_size), "source": str(camera)},
+        "camera": {"K": v.camera["K"], "dist": v.camera["dist"], "image_size": size, "source": None},
         **(
-            {
-                "camera_refined": {
-                    "K": ref.K,
-                    "dist": ref.dist,
-                    "image_size": list(det.image_size),
-                    "distortion_model": ref.distortion,
-                }
-            }
-            if refined and bundle.intrinsics
+            {"camera_refined": {"K": ref.K, "dist": ref.dist, "image_size": size, "distortion_model": ref.distortion}}
+            if refined_intrinsics
             else {}
         ),
         "frames": "T_a_b maps b coordinates into a; base = robot base, camera = OpenCV camera, "
         "gripper = the robot's reported TCP frame, board = first inner corner, z into the board",
     }
-    return HandEyeRun(
-        report,
-        solution,
-        ref,
-        g,
-        c_poses,
-        used_names,
-        corners,
-        [files[i] for i in used],
-        K_out,
-        d_out,
-        det.image_size,
-        obj,
-    )
 
 
 def handeye_overlays(run: HandEyeRun) -> dict[str, NDArray[np.uint8]]:
