@@ -24,6 +24,7 @@ Modules
 - ``render_sapien``, ``render_pyrender``, ``vulkan``: SAPIEN and pyrender scene
   building and rendering (RGB, depth, object ids), lavapipe set-up;
 - ``depth_noise``: the depth sensor's noise model;
+- ``masks``: an object's silhouette in a view without occlusion (:func:`masks.amodal_mask`);
 - ``world``: the live world of the demo and the recorder: PhysX with the
   Panda's joint drives and fingers, the workstation camera, clamps that move.
 

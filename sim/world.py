@@ -112,7 +112,7 @@ class World:
         rendered segmentation (ground truth, for the report only)."""
         from dataclasses import replace
 
-        from datagen.labels import amodal_mask
+        from sim.masks import amodal_mask
         from sim.records import View
         from sim.render_sapien import read_entity_ids
 

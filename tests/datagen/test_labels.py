@@ -6,9 +6,10 @@ import numpy as np
 from pycocotools import mask as mask_utils
 
 from datagen.config import LabelConfig
-from datagen.labels import amodal_mask, tight_box, view_annotations
+from datagen.labels import tight_box, view_annotations
 from geometry.camera import look_at
 from geometry.transforms import transform_from
+from sim.masks import amodal_mask
 from sim.records import Category, Material, ObjectSpec, View
 
 K = np.array([[500.0, 0.0, 79.5], [0.0, 500.0, 59.5], [0.0, 0.0, 1.0]])
