@@ -61,7 +61,7 @@ import numpy as np
 from scipy.optimize import OptimizeResult, least_squares
 
 from calibration.errors import CalibrationError
-from calibration.refine import RefineResult, covariance_sigmas, perturb, project_views
+from calibration.refine import RefineResult, covariance_sigmas, perturb, project_views, updated_intrinsics
 from common.types import BoolArray, FloatArray
 from geometry.quaternions import angle_between, quaternion_from_matrix
 
@@ -171,11 +171,7 @@ class _Problem:
         """K (3, 3) and distortion at ``x``; the starting ones when ``model`` is None (intrinsics held)."""
         if model is None:
             return self.K0, self.d_in
-        Kd = self.K0.copy()
-        Kd[0, 0] *= 1.0 + x[12]
-        Kd[1, 1] *= 1.0 + x[13]
-        Kd[0, 2] += x[14]
-        Kd[1, 2] += x[15]
+        Kd = updated_intrinsics(self.K0, x[12:16])
         dd = self.d_in.copy()
         dd[:5] = 0.0
         terms = list(DISTORTION_TERMS[model])

@@ -88,6 +88,19 @@ def project_views(
     return np.asarray(uv, dtype=np.float64).reshape(len(T_cb), len(object_points), 2)
 
 
+def updated_intrinsics(K0: FloatArray, a: FloatArray) -> FloatArray:
+    """K (3, 3) with ``fx = fx0 (1 + a0)``, ``fy = fy0 (1 + a1)``, ``cx = cx0 + a2``, ``cy = cy0 + a3`` (px).
+
+    Relative focal updates keep the parameters of a least-squares problem of one order of magnitude.
+    """
+    K = np.array(K0, dtype=np.float64)
+    K[0, 0] *= 1.0 + a[0]
+    K[1, 1] *= 1.0 + a[1]
+    K[0, 2] += a[2]
+    K[1, 2] += a[3]
+    return K
+
+
 def covariance_sigmas(jac: FloatArray, residuals: FloatArray) -> tuple[FloatArray, FloatArray]:
     """1-sigma (degrees, mm) of the first 6 parameters (a right update of T_base_camera) from a least-squares fit."""
     dof = max(1, residuals.size - jac.shape[1])
@@ -136,12 +149,7 @@ def refine_reprojection(
     def camera(d: FloatArray) -> tuple[FloatArray, FloatArray]:
         if not config.intrinsics:
             return K0, d0
-        Kd = K0.copy()
-        # fx = fx0 (1 + a): relative focal updates keep the parameters of one order of magnitude
-        Kd[0, 0] *= 1.0 + d[12]
-        Kd[1, 1] *= 1.0 + d[13]
-        Kd[0, 2] += d[14]
-        Kd[1, 2] += d[15]
+        Kd = updated_intrinsics(K0, d[12:16])
         dd = d0.copy()
         dd[:4] += d[16:20]
         return Kd, dd

@@ -134,7 +134,7 @@ class Memory:
         self.given_up.append(p.copy())
 
     def abandoned(self, p: np.ndarray) -> bool:
-        return any(np.linalg.norm(g - p) < SAME_CLAMP_M for g in self.given_up)
+        return near(p, self.given_up)
 
 
 class Cleanup:
