@@ -24,6 +24,8 @@ $(STAMP): requirements.txt requirements-dev.txt scripts/setup_system.sh scripts/
 	test -x $(PY) || python3 -m venv .venv
 	$(PIP) install -q --upgrade pip
 	$(PIP) install -q -r requirements.txt -r requirements-dev.txt
+	# the toolkit itself, editable (its dependencies are those just installed; nothing is fetched)
+	$(PIP) install -q --no-deps --no-build-isolation -e .
 	# sapien depends on opencv-python (GUI build); both ship the cv2 package.
 	# Keep only the headless build so `import cv2` never needs an X server.
 	$(PIP) uninstall -y -q opencv-python 2>/dev/null || true
@@ -36,7 +38,7 @@ lint: setup
 	.venv/bin/ruff format --check .
 
 typecheck: setup
-	.venv/bin/mypy common geometry sim datagen detector calibration pose learning demo
+	.venv/bin/mypy common geometry sim dataset datagen detector calibration pose learning demo
 
 # one BLAS thread per process: the suite's numpy work is small, and threaded
 # OpenBLAS on 2 shared cores slows GMM fits many times over
@@ -71,12 +73,12 @@ preview: setup
 heldout: setup
 	$(PY) -m datagen --out $(HELDOUT) --scenes 40 --views 10 --seed 1 --splits 0,0,1 --workers $(WORKERS)
 
-# trains the shipped detector (assets/detector) on the default dataset; continues a killed run
+# trains the shipped detector (detector/weights, package data) on the default dataset; continues a killed run
 train-detector: dataset
 	$(PY) -m detector train --data $(DATA) --out runs/detector --epochs $(EPOCHS) \
 		$$(test -f runs/detector/last.pt && echo --resume)
-	mkdir -p assets/detector
-	cp runs/detector/best.pt runs/detector/metrics.csv runs/detector/args.json runs/detector/curves.png assets/detector/
+	mkdir -p detector/weights
+	cp runs/detector/best.pt runs/detector/metrics.csv runs/detector/args.json runs/detector/curves.png detector/weights/
 
 demo: setup
 	$(PY) -m demo

@@ -52,9 +52,9 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from collections.abc import Sequence
 from pathlib import Path
 
-import cv2
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
@@ -66,7 +66,8 @@ from calibration.corners import detect_corners  # noqa: E402
 from calibration.handeye import ALL_METHODS, calibrate_hand_eye  # noqa: E402
 from calibration.intrinsics import calibrate_views  # noqa: E402
 from calibration.refine import RefineConfig, project_views, refine_reprojection  # noqa: E402
-from geometry.transforms import rotation_error_deg  # noqa: E402
+from common.cli import Parser, int_in, int_list, nonnegative_float, nonnegative_int, positive_int, run  # noqa: E402
+from geometry.transforms import transform_error  # noqa: E402
 
 SUBSETS = (5, 10, 20, 40)
 SHORT = {"DANIILIDIS": "DANIIL", "RWHE_SHAH": "RW_SHAH", "RWHE_LI": "RW_LI"}
@@ -78,7 +79,7 @@ FLOORS_B: dict[str, str | None] = {"floor4": "k1k2p1p2", "floor0": "none"}
 
 def errors(T: np.ndarray, truth: np.ndarray) -> tuple[float, float]:
     """Rotation (deg) and translation (mm) error of a T_base_camera."""
-    return rotation_error_deg(T[:3, :3], truth[:3, :3]), 1000.0 * float(np.linalg.norm(T[:3, 3] - truth[:3, 3]))
+    return transform_error(T, truth)
 
 
 def run_subset(
@@ -149,9 +150,9 @@ def detect_all(cap: Capture, config: CaptureConfig) -> list[np.ndarray]:
     """Corners of every render; a render without a board is a bug."""
     detected = []
     for img in cap.images:
-        c = detect_corners(cv2.cvtColor(img, cv2.COLOR_RGB2BGR), config.board)
+        c = detect_corners(img, config.board)
         if c is None:
-            raise SystemExit("bench: the board was not found in a render; this is a bug")
+            raise RuntimeError("the board was not found in a render")
         detected.append(c)
     return detected
 
@@ -254,23 +255,38 @@ def part_two(args: argparse.Namespace, seeds: list[int]) -> list[str]:
     return lines
 
 
-def main() -> int:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--poses", type=int, default=40, help="rendered poses of part 1 (default 40)")
-    p.add_argument("--seed", type=int, default=7, help="capture seed of part 1 (default 7)")
-    p.add_argument("--trials", type=int, default=5, help="noise draws averaged per cell (default 5)")
-    p.add_argument("--noise", type=float, default=0.2, help="added corner noise, px per coordinate (default 0.2)")
-    p.add_argument("--floor-draws", type=int, default=50, help="Monte Carlo draws per noise floor (default 50)")
-    p.add_argument("--seeds", default="31337,1,2,3,4", help="capture seeds of part 2, comma-separated ('' skips it)")
-    p.add_argument("--seed-poses", type=int, default=20, help="rendered poses per capture of part 2 (default 20)")
-    args = p.parse_args()
+def bench(args: argparse.Namespace) -> int:
     for line in part_one(args):
         print(line, flush=True)
-    seeds = [int(s) for s in args.seeds.split(",") if s.strip()]
-    if seeds:
-        for line in part_two(args, seeds):
+    if args.seeds:
+        for line in part_two(args, args.seeds):
             print(line, flush=True)
     return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    p = Parser(prog="bench/calibration.py", description=__doc__.splitlines()[0])
+    p.add_argument(
+        "--poses", type=int_in(SUBSETS[0]), default=40, help=f"rendered poses of part 1, >= {SUBSETS[0]} (default 40)"
+    )
+    p.add_argument("--seed", type=nonnegative_int, default=7, help="capture seed of part 1 (default 7)")
+    p.add_argument("--trials", type=positive_int, default=5, help="noise draws averaged per cell (default 5)")
+    p.add_argument(
+        "--noise", type=nonnegative_float, default=0.2, help="added corner noise, px per coordinate (default 0.2)"
+    )
+    p.add_argument(
+        "--floor-draws", type=positive_int, default=50, help="Monte Carlo draws per noise floor (default 50)"
+    )
+    p.add_argument(
+        "--seeds",
+        type=int_list(0, allow_empty=True),
+        default=[31337, 1, 2, 3, 4],
+        help="capture seeds of part 2, comma-separated ('' skips it; default 31337,1,2,3,4)",
+    )
+    p.add_argument(
+        "--seed-poses", type=int_in(3), default=20, help="rendered poses per capture of part 2, >= 3 (default 20)"
+    )
+    return run(p.prog, bench, p.parse_args(argv))
 
 
 if __name__ == "__main__":

@@ -17,11 +17,12 @@ import os
 import sys
 import tempfile
 import time
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from common.cli import Parser, int_list, name_list, positive_int, run  # noqa: E402
 from datagen.config import GenConfig  # noqa: E402
 from datagen.generate import Executor, SceneResult, generate, run_local  # noqa: E402
 from datagen.scaleout import ray_executor  # noqa: E402
@@ -55,21 +56,15 @@ def measure(cfg: GenConfig, workers: int, executor: Executor = run_local) -> dic
     }
 
 
-def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--scenes", type=int, default=8)
-    p.add_argument("--views", type=int, default=10)
-    p.add_argument("--workers", default="1,2")
-    p.add_argument("--runs", default="sapien,pyrender,ray", help="which of sapien, pyrender, ray to measure")
-    a = p.parse_args()
+def bench(a: argparse.Namespace) -> None:
     print(f"datagen benchmark: {a.scenes} scenes x {a.views} views at 640x480 on {os.cpu_count()} cores")
     print(f"{'run':>15} {'images':>6} {'labels':>6} {'wall s':>7} {'img/s':>6} {'steady img/s':>12}  stage shares")
-    for run in a.runs.split(","):
-        for w in (int(x) for x in a.workers.split(",")):
-            renderer = "sapien" if run == "ray" else run
+    for kind in a.runs:
+        for w in a.workers:
+            renderer = "sapien" if kind == "ray" else kind
             cfg = GenConfig(scenes=a.scenes, views=a.views, seed=123, renderer=renderer)
-            executor = ray_executor("local") if run == "ray" else run_local
-            name = f"{'ray' if run == 'ray' else 'pool'}/{renderer}"
+            executor = ray_executor("local") if kind == "ray" else run_local
+            name = f"{'ray' if kind == 'ray' else 'pool'}/{renderer}"
             r = measure(cfg, w, executor)
             shares = "  ".join(f"{k[6:]} {r[k]:.0%}" for k in r if k.startswith("share_"))
             counts = f"{name + ' x' + str(w):>15} {r['images']:>6} {r['labels']:>6} {r['wall']:>7.1f}"
@@ -77,5 +72,19 @@ def main() -> None:
     print("target: >= 10 labelled images per second on 2 cores (steady, 2 workers)")
 
 
+def main(argv: Sequence[str] | None = None) -> int:
+    p = Parser(prog="bench/datagen.py", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--scenes", type=positive_int, default=8)
+    p.add_argument("--views", type=positive_int, default=10)
+    p.add_argument("--workers", type=int_list(1), default=[1, 2], help="worker counts, comma-separated (1,2)")
+    p.add_argument(
+        "--runs",
+        type=name_list(("sapien", "pyrender", "ray")),
+        default=("sapien", "pyrender", "ray"),
+        help="which of sapien, pyrender, ray to measure (sapien,pyrender,ray)",
+    )
+    return run(p.prog, bench, p.parse_args(argv))
+
+
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

@@ -19,11 +19,13 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from common.cli import Parser, nonnegative_int, positive_int, run  # noqa: E402
 from demo.bench import BenchConfig, bench, format_summary  # noqa: E402
 
 EDGE_M = 0.7
@@ -45,14 +47,7 @@ def breakdown(out: Path) -> dict[str, Any]:
     return {k: f"{a} of {b} ({100 * a / b:.1f} %)" if b else "-" for k, (a, b) in rows.items()}
 
 
-def main() -> int:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--episodes", type=int, default=20)
-    p.add_argument("--seed", type=int, default=2026)
-    p.add_argument("--workers", type=int, default=2)
-    p.add_argument("--out", type=Path, default=None, help="default runs/bench-demo-<episodes>")
-    p.add_argument("--compare", action="store_true", help="also run the thesis' planner on the same episodes")
-    a = p.parse_args()
+def bench_demo(a: argparse.Namespace) -> int:
     out = a.out or Path(f"runs/bench-demo-{a.episodes}")
     planners = ["via", "vanilla"] if a.compare else ["via"]
     for planner in planners:
@@ -64,6 +59,16 @@ def main() -> int:
         for k, v in breakdown(folder).items():
             print(f"  {k}: {v}")
     return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    p = Parser(prog="bench/demo.py", description=__doc__.splitlines()[0])
+    p.add_argument("--episodes", type=positive_int, default=20)
+    p.add_argument("--seed", type=nonnegative_int, default=2026)
+    p.add_argument("--workers", type=positive_int, default=2)
+    p.add_argument("--out", type=Path, default=None, help="default runs/bench-demo-<episodes>")
+    p.add_argument("--compare", action="store_true", help="also run the thesis' planner on the same episodes")
+    return run(p.prog, bench_demo, p.parse_args(argv))
 
 
 if __name__ == "__main__":

@@ -15,7 +15,7 @@ Targets (issue 5): AP50 >= 0.95 and AP >= 0.75 on a held-out split rendered with
 inference <= 25 ms per image on 2 cores.  The load average is printed because other processes
 on a shared machine slow every figure down.
 
-Usage: ``.venv/bin/python bench/detector.py [--weights assets/detector/best.pt]
+Usage: ``.venv/bin/python bench/detector.py [--weights detector/weights/best.pt]
 [--data data/clamps-heldout --split test] [--threads 2] [--runs 50] [--train-data DIR]``
 """
 
@@ -28,6 +28,7 @@ import statistics
 import sys
 import tempfile
 import time
+from collections.abc import Sequence
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
@@ -37,16 +38,17 @@ import onnxruntime as ort  # noqa: E402
 import torch  # noqa: E402
 from torch.utils.flop_counter import FlopCounterMode  # noqa: E402
 
+from common.cli import Parser, nonnegative_int, positive_int, run  # noqa: E402
+from dataset import Category, DatasetError, read_split  # noqa: E402
 from detector.checkpoint import load_checkpoint, make_checkpoint, net_from_checkpoint  # noqa: E402
 from detector.config import (  # noqa: E402
     AugmentConfig,
-    DetectorError,
     LossConfig,
     ModelConfig,
     PostprocessConfig,
     TrainConfig,
 )
-from detector.data import Category, TrainDataset, collate, load_split  # noqa: E402
+from detector.data import TrainDataset, collate  # noqa: E402
 from detector.evaluate import evaluate_split, format_metrics  # noqa: E402
 from detector.export import export_onnx, onnx_session  # noqa: E402
 from detector.inference import DEFAULT_WEIGHTS, Detector  # noqa: E402
@@ -131,7 +133,7 @@ def bench_training(train_data: Path | None, workers: int, iters: int, tmp: Path)
         source = f"drawn {W}x{H} set ({count} images)"
     else:
         source = str(train_data)
-    split = load_split(train_data, "train")
+    split = read_split(train_data, "train")
     dataset = TrainDataset(split, cfg.imgsz, AugmentConfig(), seed=0)
     dataset.set_epoch(0, mosaic=True)
     n = min(len(dataset), cfg.batch * (iters + 1))
@@ -177,8 +179,8 @@ def bench_accuracy(weights: Path, data: Path, split_name: str, threads: int) -> 
         print(f"accuracy: not available: {weights} does not exist yet (phase 2: make train-detector ships it)")
         return
     try:
-        split = load_split(data, split_name)
-    except DetectorError as exc:
+        split = read_split(data, split_name)
+    except DatasetError as exc:
         print(f"accuracy: not available: {exc}")
         return
     det = Detector.load(weights, "cpu")
@@ -189,21 +191,28 @@ def bench_accuracy(weights: Path, data: Path, split_name: str, threads: int) -> 
     print(f"  targets: AP50 >= 0.95 {'met' if ok50 else 'NOT met'}, AP >= 0.75 {'met' if ok else 'NOT met'}")
 
 
-def main() -> int:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def main(argv: Sequence[str] | None = None) -> int:
+    p = Parser(prog="bench/detector.py", description=__doc__.splitlines()[0])
     p.add_argument("--weights", type=Path, default=DEFAULT_WEIGHTS)
     p.add_argument("--data", type=Path, default=Path("data/clamps-heldout"), help="held-out data set (another seed)")
     p.add_argument("--split", default="test")
-    p.add_argument("--threads", type=int, default=2, help="CPU threads for inference and training (2 = the target)")
-    p.add_argument("--runs", type=int, default=50)
+    p.add_argument(
+        "--threads", type=positive_int, default=2, help="CPU threads for inference and training (2 = the target)"
+    )
+    p.add_argument("--runs", type=positive_int, default=50, help="timed runs per latency figure (50)")
     p.add_argument(
         "--train-data",
         type=Path,
         help="data set for the throughput figure (default: data/clamps if present, else drawn)",
     )
-    p.add_argument("--workers", type=int, default=TrainConfig().workers)
-    p.add_argument("--train-iters", type=int, default=6)
-    a = p.parse_args()
+    p.add_argument(
+        "--workers", type=nonnegative_int, default=TrainConfig().workers, help="loader processes, 0: in this one"
+    )
+    p.add_argument("--train-iters", type=positive_int, default=6, help="timed optimiser steps (6)")
+    return run(p.prog, bench, p.parse_args(argv))
+
+
+def bench(a: argparse.Namespace) -> int:
     if a.train_data is None and (Path("data/clamps") / "annotations" / "train.json").is_file():
         a.train_data = Path("data/clamps")
     torch.set_num_threads(a.threads)

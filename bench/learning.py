@@ -30,13 +30,14 @@ for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
 import argparse  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
-from collections.abc import Callable  # noqa: E402
+from collections.abc import Callable, Sequence  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from common.cli import Parser, positive_int, run  # noqa: E402
 from geometry.quaternions import exp_at, log_at  # noqa: E402
 from learning import GMM, KMP, ReferenceDatabase, dtw_align  # noqa: E402
 from learning.demonstrations import Demonstration  # noqa: E402
@@ -189,10 +190,7 @@ def bench_real(repeats: int) -> None:
     )
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeats", type=int, default=7, help="runs per timing, best taken (7)")
-    args = parser.parse_args()
+def bench(args: argparse.Namespace) -> None:
     print(f"numpy {np.__version__}, BLAS threads {os.environ.get('OPENBLAS_NUM_THREADS')}, {os.cpu_count()} CPUs")
     bench_gmm(args.repeats)
     bench_kmp(args.repeats)
@@ -200,5 +198,11 @@ def main() -> None:
     bench_real(args.repeats)
 
 
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = Parser(prog="bench/learning.py", description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=positive_int, default=7, help="runs per timing, best taken (7)")
+    return run(parser.prog, bench, parser.parse_args(argv))
+
+
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())

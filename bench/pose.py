@@ -1,6 +1,6 @@
 """Benchmark of pose estimation: the error table on a held-out test split.
 
-    .venv/bin/python bench/pose.py [--seed 101 --scenes 30 --views 4 --weights assets/detector/best.pt]
+    .venv/bin/python bench/pose.py [--seed 101 --scenes 30 --views 4 --weights detector/weights/best.pt]
 
 The test split is rendered with a seed that no development data uses (0: the
 detector's training set data/clamps; 57: the pose development set; 11: the pose
@@ -20,12 +20,16 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from collections.abc import Sequence
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from common.cli import Parser, nonnegative_int, positive_int, run  # noqa: E402
+from common.errors import InputError  # noqa: E402
 from datagen.config import GenConfig  # noqa: E402
 from datagen.generate import generate  # noqa: E402
+from detector.inference import DEFAULT_WEIGHTS  # noqa: E402
 from pose.cli import evaluate_datasets  # noqa: E402
 from pose.config import RobustConfig, SupportConfig  # noqa: E402
 from pose.estimate import METHODS  # noqa: E402
@@ -47,19 +51,21 @@ def ensure_split(out: Path, seed: int, scenes: int, views: int, noise: str) -> P
     return out
 
 
-def main() -> int:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--seed", type=int, default=101)
-    p.add_argument("--scenes", type=int, default=30)
-    p.add_argument("--views", type=int, default=4)
+def main(argv: Sequence[str] | None = None) -> int:
+    p = Parser(prog="bench/pose.py", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--seed", type=nonnegative_int, default=101)
+    p.add_argument("--scenes", type=positive_int, default=30)
+    p.add_argument("--views", type=positive_int, default=4)
     p.add_argument("--noisy", type=Path, default=REPO / "data" / "pose_test_noisy")
     p.add_argument("--clean", type=Path, default=REPO / "data" / "pose_test_clean")
-    p.add_argument("--weights", type=Path, default=REPO / "assets" / "detector" / "best.pt")
-    p.add_argument("--limit", type=int, default=None, help="only the first N images of each split")
-    a = p.parse_args()
+    p.add_argument("--weights", type=Path, default=DEFAULT_WEIGHTS)
+    p.add_argument("--limit", type=positive_int, default=None, help="only the first N images of each split")
+    return run(p.prog, bench, p.parse_args(argv))
+
+
+def bench(a: argparse.Namespace) -> int:
     if a.seed in DEVELOPMENT_SEEDS:
-        print(f"bench/pose: error: seed {a.seed} was used for development {DEVELOPMENT_SEEDS}", file=sys.stderr)
-        return 2
+        raise InputError(f"--seed {a.seed} was used for development {DEVELOPMENT_SEEDS}; choose another seed")
     datasets = [
         ensure_split(a.noisy, a.seed, a.scenes, a.views, "kinect"),
         ensure_split(a.clean, a.seed, a.scenes, a.views, "none"),

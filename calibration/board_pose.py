@@ -21,7 +21,8 @@ import numpy as np
 
 from calibration.errors import CalibrationError
 from common.types import FloatArray
-from geometry.transforms import rotation_error_deg, transform_from
+from geometry.camera import intrinsics_edge_from_centre, pixels_edge_from_centre
+from geometry.transforms import transform_error, transform_from
 
 
 @dataclass(frozen=True)
@@ -67,7 +68,8 @@ def colmap_camera(K: FloatArray, dist: FloatArray, image_size: tuple[int, int]) 
     if dd.size > 8 and np.any(dd[8:] != 0):
         raise CalibrationError("pycolmap cross-check: thin-prism/tilt distortion terms are not in FULL_OPENCV")
     d[: min(8, dd.size)] = dd[:8]
-    params = [K[0, 0], K[1, 1], K[0, 2] + 0.5, K[1, 2] + 0.5, *d.tolist()]
+    Ke = intrinsics_edge_from_centre(K)  # COLMAP's principal point is in pixel-edge coordinates
+    params = [Ke[0, 0], Ke[1, 1], Ke[0, 2], Ke[1, 2], *d.tolist()]
     return pycolmap.Camera(model="FULL_OPENCV", width=int(image_size[0]), height=int(image_size[1]), params=params)
 
 
@@ -96,7 +98,7 @@ def solve_colmap(corners: FloatArray, object_points: FloatArray, camera: Any, ma
     est.ransac.max_error = float(max_error_px)
     est.ransac.random_seed = 0
     out = pycolmap.estimate_and_refine_absolute_pose(
-        np.asarray(corners, dtype=np.float64) + 0.5, np.asarray(object_points, dtype=np.float64), camera, est
+        pixels_edge_from_centre(corners), np.asarray(object_points, dtype=np.float64), camera, est
     )
     if out is None:
         return None
@@ -128,16 +130,15 @@ def board_pose(
     T_cm = solve_colmap(corners, object_points, colmap_camera(K, dist, image_size), config.ransac_max_error_px)
     if T_cm is None:
         return BoardPose(T_cv, None, rms, float("nan"), float("nan"), False, "pycolmap found no pose")
-    drot = rotation_error_deg(T_cv[:3, :3], T_cm[:3, :3])
-    dt = float(np.linalg.norm(T_cv[:3, 3] - T_cm[:3, 3]))
+    drot, dt_mm = transform_error(T_cv, T_cm)
     dist_m = float(np.linalg.norm(T_cv[:3, 3]))
-    agree = drot <= config.max_rotation_deg and dt <= config.max_translation_frac * dist_m
+    agree = drot <= config.max_rotation_deg and dt_mm <= config.max_translation_frac * dist_m * 1000
     msg = (
         ""
         if agree
         else (
-            f"OpenCV and pycolmap disagree by {drot:.3f} deg and {dt * 1000:.2f} mm "
+            f"OpenCV and pycolmap disagree by {drot:.3f} deg and {dt_mm:.2f} mm "
             f"(limits {config.max_rotation_deg:g} deg, {config.max_translation_frac * dist_m * 1000:.1f} mm)"
         )
     )
-    return BoardPose(T_cv, T_cm, rms, drot, dt * 1000.0, agree, msg)
+    return BoardPose(T_cv, T_cm, rms, drot, dt_mm, agree, msg)

@@ -1,8 +1,10 @@
 """``python -m calibration {capture-sim, intrinsics, handeye}``.
 
-Bad input ends with one line, ``calibration: error: <what is wrong and what
-was expected>``, and exit status 2; outputs are checked before any work so
-that nothing is computed only to be refused, and are written atomically.
+Bad input ends with one line, ``python -m calibration COMMAND: error: <what is
+wrong and what was expected>``, and exit status 2 (:mod:`common.cli`; a bug
+prints its traceback and exits with 1); flags are range-checked while parsing and
+outputs are checked before any work, so that nothing is computed only to be
+refused; outputs are written atomically.
 Pictures (reprojection overlays and a rerun recording) go to ``--viz DIR``,
 by default beside ``--out`` as ``<out stem>_viz/``; ``--no-viz`` skips them.
 """
@@ -10,23 +12,17 @@ by default beside ``--out`` as ``<out stem>_viz/``; ``--no-viz`` skips them.
 from __future__ import annotations
 
 import argparse
-import os
-import shutil
-import sys
 from collections.abc import Sequence
 from dataclasses import replace
 from pathlib import Path
-
-import numpy as np
 
 from calibration.board import parse_board
 from calibration.bundle import DISTORTION_TERMS
 from calibration.errors import CalibrationError
 from calibration.handeye import ALL_METHODS
 from calibration.io import write_json
-from common.files import check_writable, replace_dir, temporary_dir_beside
-
-EXIT_BAD_INPUT = 2
+from common.cli import Parser, name_list, nonnegative_float, nonnegative_int, positive_float, positive_int, run
+from common.files import check_writable
 
 
 def _viz_dir(args: argparse.Namespace) -> Path | None:
@@ -34,17 +30,6 @@ def _viz_dir(args: argparse.Namespace) -> Path | None:
         return None
     out = Path(args.out)
     return Path(args.viz) if args.viz else out.with_name(f"{out.stem}_viz")
-
-
-def _write_viz_dir(viz: Path, overwrite: bool, fill: object) -> None:
-    """Build the picture directory under a temporary name and move it into place."""
-    tmp = temporary_dir_beside(viz)
-    try:
-        fill(tmp)  # type: ignore[operator]
-        replace_dir(tmp, viz, overwrite)
-    finally:
-        if tmp.exists():
-            shutil.rmtree(tmp, ignore_errors=True)
 
 
 # ----------------------------------------------------------------- commands
@@ -55,8 +40,6 @@ def cmd_capture_sim(args: argparse.Namespace) -> int:
     board = parse_board(args.board, args.square)
     out = Path(args.out)
     check_writable(out, args.overwrite, "--out")
-    if args.supersample < 1:
-        raise CalibrationError(f"--supersample: expected an integer >= 1, got {args.supersample}")
     config = CaptureConfig(
         n_poses=args.poses,
         seed=args.seed,
@@ -79,8 +62,7 @@ def cmd_capture_sim(args: argparse.Namespace) -> int:
 def cmd_intrinsics(args: argparse.Namespace) -> int:
     from calibration.corners import DetectorConfig
     from calibration.intrinsics import IntrinsicsConfig, format_table
-    from calibration.pipeline import intrinsics_overlays, run_intrinsics
-    from calibration.viz import write_png
+    from calibration.pipeline import intrinsics_report, run_intrinsics, write_intrinsics_viz
 
     board = parse_board(args.board, args.square)
     out = check_writable(args.out, args.overwrite, "--out")
@@ -94,9 +76,7 @@ def cmd_intrinsics(args: argparse.Namespace) -> int:
         drop_outliers=args.drop_outliers,
     )
     result, det = run_intrinsics(args.images, board, config, DetectorConfig(detector=args.detector), not args.quiet)
-    data = result.as_dict()
-    data["board"] = {"cols": board.cols, "rows": board.rows, "square": board.square}
-    write_json(out, data, args.overwrite)
+    write_json(out, intrinsics_report(result, board), args.overwrite)
     print(format_table(result))
     if result.outliers and not args.drop_outliers:
         print(
@@ -104,13 +84,7 @@ def cmd_intrinsics(args: argparse.Namespace) -> int:
         )
     print(f"wrote {out}")
     if viz is not None:
-        overlays = intrinsics_overlays(det, board, result)
-
-        def fill(tmp: Path) -> None:
-            for name, img in overlays.items():
-                write_png(tmp / f"{Path(name).stem}_overlay.png", img)
-
-        _write_viz_dir(viz, args.overwrite, fill)
+        write_intrinsics_viz(viz, det, board, result, args.overwrite)
         print(f"wrote overlays to {viz}")
     return 0
 
@@ -118,20 +92,14 @@ def cmd_intrinsics(args: argparse.Namespace) -> int:
 def cmd_handeye(args: argparse.Namespace) -> int:
     from calibration.bundle import BundleConfig
     from calibration.corners import DetectorConfig
-    from calibration.pipeline import format_handeye, handeye_overlays, run_handeye_images, run_handeye_samples
+    from calibration.pipeline import format_handeye, run_handeye_images, run_handeye_samples, write_handeye_viz
     from calibration.refine import RefineConfig
-    from calibration.viz import write_png, write_recording
 
     out = check_writable(args.out, args.overwrite, "--out")
     viz = _viz_dir(args)
     if viz is not None:
         check_writable(viz, args.overwrite, "--viz")
-    methods = tuple(m.strip().upper() for m in args.methods.split(",")) if args.methods else ALL_METHODS
-    unknown = [m for m in methods if m not in ALL_METHODS]
-    if unknown:
-        raise CalibrationError(
-            f"--methods: unknown {unknown}; expected a comma-separated subset of {list(ALL_METHODS)}"
-        )
+    methods = args.methods or ALL_METHODS
     if args.samples:
         if args.images or args.robot_poses or args.camera or args.refine_intrinsics or args.refine_distortion:
             raise CalibrationError("give either --samples, or --images with --robot-poses and --camera, not both")
@@ -141,8 +109,6 @@ def cmd_handeye(args: argparse.Namespace) -> int:
             raise CalibrationError("--refine-poses applies to --samples only (images are refined on their corners)")
         if args.refine_distortion and not args.refine_intrinsics:
             raise CalibrationError("--refine-distortion applies with --refine-intrinsics only")
-        if not args.reject_sigma >= 0:
-            raise CalibrationError(f"--reject-sigma: expected a number >= 0, got {args.reject_sigma}")
         missing = [f"--{n.replace('_', '-')}" for n in ("images", "robot_poses", "camera") if not getattr(args, n)]
         if missing:
             raise CalibrationError(f"handeye from images needs {', '.join(missing)} (or use --samples samples.json)")
@@ -166,39 +132,14 @@ def cmd_handeye(args: argparse.Namespace) -> int:
     print(format_handeye(run.report))
     print(f"wrote {out}")
     if viz is not None:
-        overlays = handeye_overlays(run) if run.corners is not None else {}
-        X = np.asarray(run.report["T_base_camera"])
-        Y = np.asarray(run.report["T_gripper_board"])
-
-        def fill(tmp: Path) -> None:
-            for name, img in overlays.items():
-                write_png(tmp / f"{Path(name).stem}_reprojection.png", img)
-            images = None
-            if run.files:
-                from calibration.corners import read_image
-
-                images = [read_image(f) for f in run.files]
-            write_recording(
-                tmp / "handeye.rrd",
-                X,
-                run.K,
-                run.image_size,
-                run.T_base_gripper,
-                Y,
-                run.T_camera_board,
-                run.points if run.points is not None else np.zeros((1, 3)),
-                images,
-                run.names or None,
-            )
-
-        _write_viz_dir(viz, args.overwrite, fill)
-        print(f"wrote {len(overlays)} overlays and handeye.rrd to {viz}")
+        n_overlays = write_handeye_viz(viz, run, args.overwrite)
+        print(f"wrote {n_overlays} overlays and handeye.rrd to {viz}")
     return 0
 
 
 # ------------------------------------------------------------------- parser
-def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
+def build_parser() -> Parser:
+    p = Parser(
         prog="python -m calibration",
         description="Chessboard intrinsics and eye-to-hand calibration (camera fixed, board on the gripper). "
         "Bad input: one-line error, exit status 2.",
@@ -207,17 +148,23 @@ def build_parser() -> argparse.ArgumentParser:
 
     def common(sp: argparse.ArgumentParser, square: float) -> None:
         sp.add_argument("--board", default="9x6", help="inner corners COLSxROWS (default 9x6)")
-        sp.add_argument("--square", type=float, default=square, help=f"square size in metres (default {square})")
+        sp.add_argument(
+            "--square", type=positive_float, default=square, help=f"square size in metres (default {square})"
+        )
         sp.add_argument("--overwrite", action="store_true", help="replace existing outputs")
         sp.add_argument("--quiet", action="store_true", help="no progress bar")
 
     c = sub.add_parser("capture-sim", help="render a calibration capture in the simulated workcell")
     c.add_argument("--out", required=True, help="output directory (images/, robot_poses.json, ground_truth.json)")
-    c.add_argument("--poses", type=int, default=20, help="number of robot poses / images (default 20)")
-    c.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
-    c.add_argument("--noise", type=float, default=0.0, help="Gaussian pixel noise, grey levels of 255 (default 0)")
-    c.add_argument("--blur", type=float, default=0.0, help="Gaussian blur sigma in pixels (default 0)")
-    c.add_argument("--supersample", type=int, default=3, help="render at this multiple, then average (default 3)")
+    c.add_argument("--poses", type=positive_int, default=20, help="number of robot poses / images (default 20)")
+    c.add_argument("--seed", type=nonnegative_int, default=0, help="random seed (default 0)")
+    c.add_argument(
+        "--noise", type=nonnegative_float, default=0.0, help="Gaussian pixel noise, grey levels of 255 (default 0)"
+    )
+    c.add_argument("--blur", type=nonnegative_float, default=0.0, help="Gaussian blur sigma in pixels (default 0)")
+    c.add_argument(
+        "--supersample", type=positive_int, default=3, help="render at this multiple, then average (default 3)"
+    )
     c.add_argument("--no-shadows", action="store_true", help="render without shadows")
     common(c, 0.03)
     c.set_defaults(func=cmd_capture_sim)
@@ -227,8 +174,12 @@ def build_parser() -> argparse.ArgumentParser:
     i.add_argument("--out", required=True, help="camera.json to write")
     i.add_argument("--drop-outliers", action="store_true", help="recalibrate without views far above the rest")
     i.add_argument("--distortion", default="k1k2p1p2", choices=["none", "k1k2", "k1k2p1p2", "k1k2p1p2k3"])
-    i.add_argument("--outlier-factor", type=float, default=2.5, help="outlier: RMS above this x median (default 2.5)")
-    i.add_argument("--outlier-min-px", type=float, default=0.25, help="... and this many px above it (default 0.25)")
+    i.add_argument(
+        "--outlier-factor", type=positive_float, default=2.5, help="outlier: RMS above this x median (default 2.5)"
+    )
+    i.add_argument(
+        "--outlier-min-px", type=nonnegative_float, default=0.25, help="... and this many px above it (default 0.25)"
+    )
     i.add_argument("--detector", default="auto", choices=["auto", "classic", "sb"])
     i.add_argument("--viz", help="directory for overlays (default <out stem>_viz beside --out)")
     i.add_argument("--no-viz", action="store_true", help="write no pictures")
@@ -241,7 +192,11 @@ def build_parser() -> argparse.ArgumentParser:
     h.add_argument("--camera", help="camera.json from `intrinsics`")
     h.add_argument("--samples", help="samples.json: [{T_base_gripper, T_camera_board}, ...] instead of images")
     h.add_argument("--out", required=True, help="handeye.json to write")
-    h.add_argument("--methods", help=f"comma-separated subset of {','.join(ALL_METHODS)} (default all)")
+    h.add_argument(
+        "--methods",
+        type=name_list(ALL_METHODS, upper=True),
+        help=f"comma-separated subset of {','.join(ALL_METHODS)} (default all)",
+    )
     h.add_argument("--detector", default="auto", choices=["auto", "classic", "sb"])
     h.add_argument(
         "--refine-intrinsics",
@@ -256,7 +211,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     h.add_argument(
         "--reject-sigma",
-        type=float,
+        type=nonnegative_float,
         default=4.5,
         help="leave out corners whose reprojection error exceeds this many corner-noise sigmas "
         "(and 0.1 px), and views that lose half their corners; 0 keeps every corner (default 4.5)",
@@ -274,17 +229,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the CLI; returns the exit status (2 for bad input)."""
-    args = build_parser().parse_args(argv)
-    try:
-        return int(args.func(args))
-    except CalibrationError as exc:
-        print(f"calibration: error: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    except BrokenPipeError:
-        # the reader of our stdout went away (`| head`): the outputs are already written
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-        return 1
-    except OSError as exc:
-        print(f"calibration: error: {exc.strerror or exc}: {exc.filename or ''}".rstrip(": "), file=sys.stderr)
-        return EXIT_BAD_INPUT
+    """Run the CLI; returns the exit status (see common.cli: 2 bad input, 1 a bug, 130 interrupted)."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    return run(f"{parser.prog} {args.command}", args.func, args)

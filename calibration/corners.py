@@ -31,6 +31,7 @@ from numpy.typing import NDArray
 from calibration.board import Chessboard
 from calibration.errors import CalibrationError
 from common.types import FloatArray
+from geometry.camera import rescale_pixels
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp")
 """File name endings treated as images when a directory is given."""
@@ -70,25 +71,11 @@ def list_images(spec: str | os.PathLike[str]) -> list[Path]:
     raise CalibrationError(f"--images: {text} is neither a directory, an image file nor a glob pattern that matches")
 
 
-def read_image(path: str | os.PathLike[str]) -> NDArray[np.uint8]:
-    """Colour image (H, W, 3) uint8 BGR; EXIF orientation applied as OpenCV does.
-
-    Raises
-    ------
-    CalibrationError
-        If the file cannot be read or decoded as an image.
-    """
-    img = cv2.imread(str(path), cv2.IMREAD_COLOR)
-    if img is None:
-        raise CalibrationError(f"cannot read image {path}: missing, unreadable or not an image")
-    return np.asarray(img, dtype=np.uint8)
-
-
 def to_gray(img: NDArray[np.uint8]) -> NDArray[np.uint8]:
-    """Grey-level copy of a BGR or grey image, (H, W) uint8."""
+    """Grey-level copy of an RGB or grey image, (H, W) uint8."""
     if img.ndim == 2:
         return img
-    return np.asarray(cv2.cvtColor(img, cv2.COLOR_BGR2GRAY), dtype=np.uint8)
+    return np.asarray(cv2.cvtColor(img, cv2.COLOR_RGB2GRAY), dtype=np.uint8)
 
 
 def _find_sb(gray: NDArray[np.uint8], board: Chessboard, exhaustive: bool) -> FloatArray | None:
@@ -127,7 +114,7 @@ def detect_corners(
     Parameters
     ----------
     image : ndarray, shape (H, W) or (H, W, 3), uint8
-        Grey or BGR image.
+        Grey or RGB image (``common.images.read_rgb`` reads one).
     board : Chessboard
         The expected board; its ``cols x rows`` must match the printed board.
 
@@ -150,8 +137,7 @@ def detect_corners(
     if corners is None:
         return None
     if scale != 1.0:
-        # pixel centres: u_full = (u_small + 0.5) / scale - 0.5
-        corners = (corners + 0.5) / scale - 0.5
+        corners = rescale_pixels(corners, 1.0 / scale)
     half = int(max(2, min(config.subpix_window * max(gray.shape) / 640.0, _min_spacing(corners, board) / 3.0)))
     return canonical_order(gray, _subpix(gray, corners, half), board)
 

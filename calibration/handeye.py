@@ -56,7 +56,7 @@ import numpy as np
 from calibration.errors import CalibrationError
 from common.types import FloatArray
 from geometry.quaternions import log, matrix_from_quaternion, mean, quaternion_from_matrix
-from geometry.transforms import invert_transform, rotation_error_deg, transform_from
+from geometry.transforms import invert_transform, rotation_error_deg, transform_errors, transform_from
 
 HAND_EYE_METHODS = {
     "TSAI": cv2.CALIB_HAND_EYE_TSAI,
@@ -241,8 +241,7 @@ def pair_errors(
     """
     via_cam = T_base_camera @ T_camera_board
     via_robot = T_base_gripper @ T_gripper_board
-    rot = np.array([rotation_error_deg(a[:3, :3], b[:3, :3]) for a, b in zip(via_cam, via_robot)])
-    trans = 1000.0 * np.linalg.norm(via_cam[:, :3, 3] - via_robot[:, :3, 3], axis=1)
+    rot, trans = transform_errors(via_cam, via_robot)
     pa = np.einsum("nij,mj->nmi", via_cam[:, :3, :3], points) + via_cam[:, None, :3, 3]
     pb = np.einsum("nij,mj->nmi", via_robot[:, :3, :3], points) + via_robot[:, None, :3, 3]
     pts = 1000.0 * np.sqrt(np.mean(np.sum((pa - pb) ** 2, axis=-1), axis=1))

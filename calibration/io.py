@@ -34,7 +34,7 @@ from calibration.errors import CalibrationError
 from common.files import write_json_atomic
 from common.types import FloatArray
 from geometry.camera import check_intrinsics
-from geometry.transforms import check_transform
+from geometry.transforms import check_transform, orthonormalize
 
 RIGID_TOLERANCE = 1e-3
 """Largest accepted ``|R^T R - I|`` entry and ``|det R - 1|`` for matrices read from files (6-digit exports pass)."""
@@ -86,9 +86,8 @@ def as_transform(value: Any, name: str) -> FloatArray:
     except ValueError as exc:
         raise CalibrationError(str(exc)) from exc
     # re-orthonormalise the 6-digit exports so downstream maths sees a proper rotation
-    u, _, vt = np.linalg.svd(T[:3, :3])
     T = T.copy()
-    T[:3, :3] = u @ vt
+    T[:3, :3] = orthonormalize(T[:3, :3])
     return T
 
 

@@ -2,8 +2,10 @@
 
 Each procedure validates its input up front (raising CalibrationError with
 one line that names the problem), computes, and returns a plain dict in the
-layout of its JSON output plus what the pictures need.  Nothing here writes
-files; :mod:`calibration.cli` does.
+layout of its JSON output plus what the pictures need.  The JSON outputs are
+written by the caller (:func:`calibration.io.write_json`); the picture folders
+by :func:`write_intrinsics_viz` and :func:`write_handeye_viz`.  The CLI and
+the demo both calibrate through these functions.
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ from tqdm import tqdm
 from calibration.board import Chessboard
 from calibration.board_pose import BoardPose, BoardPoseConfig, board_pose, solve_pnp
 from calibration.bundle import BundleConfig, BundleResult, bundle_adjust
-from calibration.corners import DetectorConfig, detect_corners, list_images, read_image
+from calibration.corners import DetectorConfig, detect_corners, list_images
 from calibration.errors import CalibrationError
 from calibration.handeye import (
     ALL_METHODS,
@@ -34,9 +36,10 @@ from calibration.handeye import (
 from calibration.intrinsics import MIN_VIEWS, IntrinsicsConfig, IntrinsicsResult, calibrate_intrinsics
 from calibration.io import load_camera, load_robot_poses, load_samples
 from calibration.refine import RefineConfig, RefineResult, project_views, refine_poses
-from calibration.viz import draw_overlay
+from calibration.viz import draw_overlay, write_picture_dir, write_recording
+from common.images import read_rgb, write_png_atomic
 from common.types import FloatArray
-from geometry.transforms import rotation_error_deg
+from geometry.transforms import transform_error
 
 
 @dataclass
@@ -65,7 +68,7 @@ def detect_all(
     corners: dict[str, FloatArray | None] = {}
     size: tuple[int, int] | None = None
     for f in tqdm(files, desc="corners", unit="img", disable=not progress):
-        img = read_image(f)
+        img = read_rgb(f)
         s = (int(img.shape[1]), int(img.shape[0]))
         if size is None:
             size = s
@@ -86,15 +89,33 @@ def intrinsics_overlays(det: Detections, board: Chessboard, result: IntrinsicsRe
     for f in det.files:
         c = det.corners[f.name]
         if c is None:
-            out[f.name] = draw_overlay(read_image(f), None, None, f"{f.name}: board not found", ok=False)
+            out[f.name] = draw_overlay(read_rgb(f), None, None, f"{f.name}: board not found", ok=False)
             continue
         T, _ = solve_pnp(c, obj, result.K, result.dist)
         uv, _ = cv2.projectPoints(obj, cv2.Rodrigues(T[:3, :3])[0], T[:3, 3], result.K, result.dist)
         uv = np.asarray(uv, dtype=np.float64).reshape(-1, 2)
         rms = float(np.sqrt(np.mean(np.sum((uv - c) ** 2, axis=1))))
         note = result.rejected.get(f.name, "outlier" if f.name in result.outliers else "")
-        out[f.name] = draw_overlay(read_image(f), c, uv, f"{f.name}: {rms:.3f} px {note}".rstrip(), ok=not note)
+        out[f.name] = draw_overlay(read_rgb(f), c, uv, f"{f.name}: {rms:.3f} px {note}".rstrip(), ok=not note)
     return out
+
+
+def intrinsics_report(result: IntrinsicsResult, board: Chessboard) -> dict[str, Any]:
+    """camera.json's content: the calibration (:meth:`IntrinsicsResult.as_dict`) and the board it saw."""
+    return {**result.as_dict(), "board": {"cols": board.cols, "rows": board.rows, "square": board.square}}
+
+
+def write_intrinsics_viz(
+    viz: Path, det: Detections, board: Chessboard, result: IntrinsicsResult, overwrite: bool
+) -> None:
+    """Write the folder ``viz`` of overlays (``<image stem>_overlay.png``, :func:`intrinsics_overlays`)."""
+    overlays = intrinsics_overlays(det, board, result)
+
+    def fill(tmp: Path) -> None:
+        for name, img in overlays.items():
+            write_png_atomic(tmp / f"{Path(name).stem}_overlay.png", img)
+
+    write_picture_dir(viz, overwrite, fill)
 
 
 def run_intrinsics(
@@ -110,22 +131,25 @@ def run_intrinsics(
 
 
 # ------------------------------------------------------------------- hand-eye
-@dataclass
+@dataclass(frozen=True)
 class HandEyeRun:
-    """Everything a hand-eye run produced: the report (handeye.json) and the data for pictures."""
+    """Everything a hand-eye run produced: the report (handeye.json) and the data for pictures.
 
-    report: dict[str, Any]
-    solution: HandEyeSolution
-    refined: RefineResult | None
-    T_base_gripper: FloatArray  # (n, 4, 4) of the pairs used
-    T_camera_board: FloatArray  # (n, 4, 4)
+    Built with keywords; the image fields stay empty for a run from pose pairs (samples.json).
+    """
+
+    report: dict[str, Any]  # handeye.json's content
+    solution: HandEyeSolution  # the closed-form methods and the best of them
+    refined: RefineResult | None  # the refinement (a BundleResult from images), None when none ran
+    T_base_gripper: FloatArray  # (n, 4, 4) robot poses of the pairs used, m
+    T_camera_board: FloatArray  # (n, 4, 4) board poses in the camera of the pairs used (under K, dist), m
     names: list[str] = field(default_factory=list)  # image names of the pairs used
-    corners: FloatArray | None = None  # (n, m, 2) detections of the pairs used
+    corners: FloatArray | None = None  # (n, m, 2) detections of the pairs used, px
     files: list[Path] = field(default_factory=list)  # image files of the pairs used
-    K: FloatArray | None = None
-    dist: FloatArray | None = None
-    image_size: tuple[int, int] | None = None
-    points: FloatArray | None = None  # (m, 3) board points
+    K: FloatArray | None = None  # (3, 3) intrinsics of the answer, px
+    dist: FloatArray | None = None  # (k,) OpenCV distortion of the answer
+    image_size: tuple[int, int] | None = None  # (width, height) px
+    points: FloatArray | None = None  # (m, 3) board points (virtual cube corners for pose pairs), board frame, m
 
 
 def pair_images_with_poses(files: list[Path], names: list[str] | None, T_base_gripper: FloatArray) -> FloatArray:
@@ -247,6 +271,67 @@ def _note_bundle(v: _Views, ref: BundleResult, refined: bool, intrinsics: bool) 
     return list(dropped)
 
 
+@dataclass(frozen=True)
+class _Solved:
+    """The hand-eye answer of a run from images: closed form, then the bundle adjustment when it helped."""
+
+    solution: HandEyeSolution  # the closed-form methods and the best of them
+    bundle: BundleResult  # the bundle adjustment over every corner, kept or not
+    refined: bool  # the bundle adjustment lowered the reprojection error: X, Y (and K, dist) are its answer
+    refined_intrinsics: bool  # ... and it estimated the intrinsics too: K, dist are its answer
+    T_base_camera: FloatArray  # (4, 4) the answer X, m
+    T_gripper_board: FloatArray  # (4, 4) the answer Y, m
+    T_base_camera_closed_form: FloatArray  # (4, 4) the closed-form X the refinement started from, m
+    K: FloatArray  # (3, 3) intrinsics of the answer, px
+    dist: FloatArray  # (k,) OpenCV distortion of the answer
+    T_base_gripper: FloatArray  # (n, 4, 4) robot poses of the n usable views, m
+    T_camera_board: FloatArray  # (n, 4, 4) board poses of those views under K, dist, m
+    corners: FloatArray  # (n, m, 2) their detected corners, px
+    kept: list[int]  # indices into the n usable views of those the bundle adjustment kept
+
+
+def _solve_views(
+    v: _Views, board: Chessboard, handeye: HandEyeConfig, methods: tuple[str, ...], bundle: BundleConfig
+) -> _Solved:
+    """Solve the usable views: closed form, then the bundle adjustment, kept only when it lowers the
+    reprojection error; notes both in ``v``'s warnings and per-view entries."""
+    K, dist, obj, used = v.camera["K"], v.camera["dist"], board.object_points(), v.used
+    g = v.T_base_gripper[used]
+    c_poses = np.stack([v.board_poses[i].T_camera_board for i in used])
+    corners = np.stack([v.corners[v.files[i].name] for i in used])  # type: ignore[misc]
+    solution = calibrate_hand_eye(g, c_poses, obj, handeye, methods)
+    v.warnings.extend(solution.warnings)
+    X0, Y0 = solution.T_base_camera, solution.T_gripper_board
+    ref = bundle_adjust(g, corners, obj, K, dist, X0, Y0, bundle)
+    refined = ref.success and ref.rms <= ref.initial_rms + 1e-9
+    if refined:
+        X, Y = ref.T_base_camera, ref.T_gripper_board
+    else:
+        v.warnings.append(f"refinement did not improve the reprojection error ({ref.message}); keeping {solution.best}")
+        X, Y = X0, Y0
+    dropped = _note_bundle(v, ref, refined, bundle.intrinsics)
+    K_out = ref.K if refined and bundle.intrinsics and ref.K is not None else K
+    d_out = ref.dist if refined and bundle.intrinsics and ref.dist is not None else dist
+    if K_out is not K:
+        # the board poses under the refined intrinsics: the consistency residuals compare like with like
+        c_poses = np.stack([solve_pnp(c, obj, K_out, d_out)[0] for c in corners])
+    return _Solved(
+        solution=solution,
+        bundle=ref,
+        refined=refined,
+        refined_intrinsics=refined and bundle.intrinsics,
+        T_base_camera=X,
+        T_gripper_board=Y,
+        T_base_camera_closed_form=X0,
+        K=K_out,
+        dist=d_out,
+        T_base_gripper=g,
+        T_camera_board=c_poses,
+        corners=corners,
+        kept=[i for i in range(len(used)) if i not in dropped],
+    )
+
+
 def run_handeye_images(
     images: str | os.PathLike[str],
     robot_poses: str | os.PathLike[str],
@@ -270,83 +355,62 @@ def run_handeye_images(
     if bundle is None:
         bundle = BundleConfig(intrinsics=refine.intrinsics, loss=refine.loss, f_scale_px=refine.f_scale_px)
     v = _load_views(images, robot_poses, camera, board, detector, pose_check, progress)
-    K, dist, obj, used = v.camera["K"], v.camera["dist"], board.object_points(), v.used
-    g = v.T_base_gripper[used]
-    c_poses = np.stack([v.board_poses[i].T_camera_board for i in used])
-    corners = np.stack([v.corners[v.files[i].name] for i in used])  # type: ignore[misc]
-    # solve: closed form, then the bundle adjustment, kept only when it lowers the reprojection error
-    solution = calibrate_hand_eye(g, c_poses, obj, handeye, methods)
-    v.warnings.extend(solution.warnings)
-    X0, Y0 = solution.T_base_camera, solution.T_gripper_board
-    ref = bundle_adjust(g, corners, obj, K, dist, X0, Y0, bundle)
-    refined = ref.success and ref.rms <= ref.initial_rms + 1e-9
-    if refined:
-        X, Y = ref.T_base_camera, ref.T_gripper_board
-    else:
-        v.warnings.append(f"refinement did not improve the reprojection error ({ref.message}); keeping {solution.best}")
-        X, Y = X0, Y0
-    dropped = _note_bundle(v, ref, refined, bundle.intrinsics)
-    K_out = ref.K if refined and bundle.intrinsics and ref.K is not None else K
-    d_out = ref.dist if refined and bundle.intrinsics and ref.dist is not None else dist
-    if K_out is not K:
-        # the board poses under the refined intrinsics: the consistency residuals compare like with like
-        c_poses = np.stack([solve_pnp(c, obj, K_out, d_out)[0] for c in corners])
-    kept = [i for i in range(len(used)) if i not in dropped]
-    report = _handeye_report(v, solution, ref, refined and bundle.intrinsics, X, Y, X0, kept, g, c_poses, board)
-    report["camera"]["source"] = str(camera)
-    report["refined"] = refined
-    names = [v.files[i].name for i in used]
-    files = [v.files[i] for i in used]
-    return HandEyeRun(report, solution, ref, g, c_poses, names, corners, files, K_out, d_out, v.image_size, obj)
+    s = _solve_views(v, board, handeye, methods, bundle)
+    return HandEyeRun(
+        report=_handeye_report(v, s, board, str(camera)),
+        solution=s.solution,
+        refined=s.bundle,
+        T_base_gripper=s.T_base_gripper,
+        T_camera_board=s.T_camera_board,
+        names=[v.files[i].name for i in v.used],
+        corners=s.corners,
+        files=[v.files[i] for i in v.used],
+        K=s.K,
+        dist=s.dist,
+        image_size=v.image_size,
+        points=board.object_points(),
+    )
 
 
-def _handeye_report(
-    v: _Views,
-    solution: HandEyeSolution,
-    ref: BundleResult,
-    refined_intrinsics: bool,
-    X: FloatArray,
-    Y: FloatArray,
-    X0: FloatArray,
-    kept: list[int],
-    g: FloatArray,
-    c_poses: FloatArray,
-    board: Chessboard,
-) -> dict[str, Any]:
-    """handeye.json's content (``refined`` and the camera's ``source`` are filled in by the caller)."""
+def _handeye_report(v: _Views, s: _Solved, board: Chessboard, camera_source: str) -> dict[str, Any]:
+    """handeye.json's content, from the views of a run and their answer; ``camera_source``: camera.json's path."""
     size = list(v.image_size)
+    X, Y, X0, ref, kept = s.T_base_camera, s.T_gripper_board, s.T_base_camera_closed_form, s.bundle, s.kept
     return {
         "T_base_camera": X,
         "T_gripper_board": Y,
-        "method": solution.best,
-        "refined": None,
-        "methods": _method_table(solution),
+        "method": s.solution.best,
+        "refined": s.refined,
+        "methods": _method_table(s.solution),
         "residuals": {
-            **_residuals(g[kept], c_poses[kept], X, Y, board.object_points()),
+            **_residuals(s.T_base_gripper[kept], s.T_camera_board[kept], X, Y, board.object_points()),
             "reprojection_rms_px": ref.rms,
             "reprojection_rms_px_before_refinement": ref.initial_rms,
             "reprojection_rms_px_all_corners": ref.rms_all,
         },
         "refinement": ref.as_dict(),
-        "refinement_change": {
-            "rotation_deg": rotation_error_deg(X0[:3, :3], X[:3, :3]),
-            "translation_mm": float(1000.0 * np.linalg.norm(X0[:3, 3] - X[:3, 3])),
-        },
+        "refinement_change": _change(X0, X),
         "pairs_used": len(kept),
         "pairs_total": len(v.files),
         "views": v.views,
-        "motion": solution.motion,
+        "motion": s.solution.motion,
         "warnings": v.warnings,
         "board": {"cols": board.cols, "rows": board.rows, "square": board.square},
-        "camera": {"K": v.camera["K"], "dist": v.camera["dist"], "image_size": size, "source": None},
+        "camera": {"K": v.camera["K"], "dist": v.camera["dist"], "image_size": size, "source": camera_source},
         **(
             {"camera_refined": {"K": ref.K, "dist": ref.dist, "image_size": size, "distortion_model": ref.distortion}}
-            if refined_intrinsics
+            if s.refined_intrinsics
             else {}
         ),
         "frames": "T_a_b maps b coordinates into a; base = robot base, camera = OpenCV camera, "
         "gripper = the robot's reported TCP frame, board = first inner corner, z into the board",
     }
+
+
+def _change(X0: FloatArray, X: FloatArray) -> dict[str, float]:
+    """How far the refinement moved T_base_camera (4, 4) from the closed form X0 (4, 4): degrees and mm."""
+    rotation_deg, translation_mm = transform_error(X0, X)
+    return {"rotation_deg": rotation_deg, "translation_mm": translation_mm}
 
 
 def handeye_overlays(run: HandEyeRun) -> dict[str, NDArray[np.uint8]]:
@@ -358,8 +422,29 @@ def handeye_overlays(run: HandEyeRun) -> dict[str, NDArray[np.uint8]]:
     out = {}
     for f, name, c, p in zip(run.files, run.names, run.corners, uv):
         rms = float(np.sqrt(np.mean(np.sum((p - c) ** 2, axis=1))))
-        out[name] = draw_overlay(read_image(f), c, p, f"{name}: hand-eye reprojection {rms:.3f} px")
+        out[name] = draw_overlay(read_rgb(f), c, p, f"{name}: hand-eye reprojection {rms:.3f} px")
     return out
+
+
+def write_handeye_viz(viz: Path, run: HandEyeRun, overwrite: bool) -> int:
+    """Write the folder ``viz``: an overlay per used image (``<image stem>_reprojection.png``,
+    :func:`handeye_overlays`; none for pose pairs) and ``handeye.rrd``; returns the number of overlays."""
+    overlays = handeye_overlays(run) if run.corners is not None else {}
+    X = np.asarray(run.report["T_base_camera"])
+    Y = np.asarray(run.report["T_gripper_board"])
+
+    def fill(tmp: Path) -> None:
+        for name, img in overlays.items():
+            write_png_atomic(tmp / f"{Path(name).stem}_reprojection.png", img)
+        images = [read_rgb(f) for f in run.files] if run.files else None
+        points = run.points if run.points is not None else np.zeros((1, 3))
+        write_recording(
+            tmp / "handeye.rrd", X, run.K, run.image_size, run.T_base_gripper, Y, run.T_camera_board, points,
+            images, run.names or None,
+        )  # fmt: skip
+
+    write_picture_dir(viz, overwrite, fill)
+    return len(overlays)
 
 
 def run_handeye_samples(
@@ -398,10 +483,7 @@ def run_handeye_samples(
         "methods": _method_table(solution),
         "residuals": _residuals(g, c, X, Y, pts),
         "refinement": None if ref is None else ref.as_dict(),
-        "refinement_change": {
-            "rotation_deg": rotation_error_deg(X0[:3, :3], X[:3, :3]),
-            "translation_mm": float(1000.0 * np.linalg.norm(X0[:3, 3] - X[:3, 3])),
-        },
+        "refinement_change": _change(X0, X),
         "pairs_used": len(g),
         "pairs_total": len(g),
         "motion": solution.motion,
@@ -410,7 +492,7 @@ def run_handeye_samples(
         "frames": "T_a_b maps b coordinates into a; base = robot base, camera = OpenCV camera, "
         "gripper = the robot's reported TCP frame",
     }
-    return HandEyeRun(report, solution, ref, g, c, points=pts)
+    return HandEyeRun(report=report, solution=solution, refined=ref, T_base_gripper=g, T_camera_board=c, points=pts)
 
 
 def format_handeye(report: dict[str, Any]) -> str:

@@ -31,6 +31,7 @@ from calibration.board import Chessboard
 from common.types import FloatArray
 from geometry.camera import backproject, project
 from geometry.transforms import (
+    frame_from_axes,
     invert_transform,
     rotation_about_axis,
     rotation_error_deg,
@@ -116,11 +117,7 @@ def facing_rotation(centre_world: FloatArray, T_world_camera: FloatArray) -> Flo
     Board z points from the camera to the board; board x is the camera's x
     axis made perpendicular to it, so the board looks upright in the image.
     """
-    z = centre_world - T_world_camera[:3, 3]
-    z /= np.linalg.norm(z)
-    x = T_world_camera[:3, 0] - z * (T_world_camera[:3, 0] @ z)
-    x /= np.linalg.norm(x)
-    return np.stack([x, np.cross(z, x), z], axis=1)
+    return frame_from_axes(centre_world - T_world_camera[:3, 3], T_world_camera[:3, 0], "zx")
 
 
 def visible(

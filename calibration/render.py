@@ -152,14 +152,14 @@ class CaptureScene:
 
     def board_unoccluded(self, ids: NDArray[np.int64], T_world_board: FloatArray) -> bool:
         """True when every inner corner's rendered pixel (and its 8 neighbours) shows the plate."""
-        from geometry.camera import project
+        from geometry.camera import project, rescale_pixels
         from geometry.transforms import invert_transform, transform_points
 
         s = int(self.config.supersample)
         uv = project(
             transform_points(invert_transform(self.T_world_camera) @ T_world_board, self.board.object_points()), self.K
         )
-        hi = np.rint(uv * s + (s - 1) / 2.0).astype(int)
+        hi = np.rint(rescale_pixels(uv, s)).astype(int)
         h, w = ids.shape
         for du in (-s, 0, s):
             for dv in (-s, 0, s):

@@ -12,19 +12,20 @@ robot's TCP frames.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import shutil
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from common.files import write_bytes_atomic
+from common.files import replace_dir, temporary_dir_beside
 from common.recording import rerun_recording
 from common.types import FloatArray
 from geometry.transforms import transform_points
 
-GREEN, RED, ORANGE = (60, 200, 60), (40, 40, 230), (0, 140, 255)  # BGR
+GREEN, RED, ORANGE = (60, 200, 60), (230, 40, 40), (255, 140, 0)  # RGB
 
 
 def draw_overlay(
@@ -34,8 +35,8 @@ def draw_overlay(
     caption: str,
     ok: bool = True,
 ) -> NDArray[np.uint8]:
-    """A BGR copy of ``image`` with detected (m, 2) and reprojected (m, 2) corners and a caption."""
-    out = image.copy() if image.ndim == 3 else np.asarray(cv2.cvtColor(image, cv2.COLOR_GRAY2BGR), dtype=np.uint8)
+    """An RGB copy of ``image`` (RGB or grey) with detected (m, 2) and reprojected (m, 2) corners and a caption."""
+    out = image.copy() if image.ndim == 3 else np.asarray(cv2.cvtColor(image, cv2.COLOR_GRAY2RGB), dtype=np.uint8)
     scale = max(1, int(round(max(out.shape[:2]) / 640)))
     if detected is not None:
         for k, (u, v) in enumerate(detected):
@@ -50,13 +51,17 @@ def draw_overlay(
     return out
 
 
-def write_png(path: Path, image: NDArray[np.uint8]) -> None:
-    """Write a BGR image as PNG, atomically (replacing an older overlay of the same run)."""
-
-    ok, buf = cv2.imencode(".png", image)
-    if not ok:
-        raise ValueError(f"cannot encode an image of shape {image.shape} as PNG for {path}")
-    write_bytes_atomic(path, buf.tobytes())
+def write_picture_dir(path: Path, overwrite: bool, fill: Callable[[Path], None]) -> None:
+    """Build a folder of pictures with ``fill(tmp)`` under a temporary name beside ``path``, then move it
+    into place: ``path`` is at every moment the old folder, the new one or absent; an existing one is
+    replaced only with ``overwrite``."""
+    tmp = temporary_dir_beside(path)
+    try:
+        fill(tmp)
+        replace_dir(tmp, path, overwrite)
+    finally:
+        if tmp.exists():
+            shutil.rmtree(tmp, ignore_errors=True)
 
 
 def _axes(rec: object, path: str, T: FloatArray, length: float) -> None:
@@ -90,7 +95,7 @@ def write_recording(
     T_base_gripper : (n, 4, 4) robot poses; T_gripper_board : (4, 4)
     T_camera_board : (n, 4, 4) board poses measured by the camera
     board_points : (m, 3) board-frame points drawn for each view
-    images : optional BGR images (H, W, 3) of the views, shown in the camera
+    images : optional RGB images (H, W, 3) of the views, shown in the camera
     """
     import rerun as rr
 
@@ -118,8 +123,6 @@ def write_recording(
             rec.log("base/board_via_camera", rr.Points3D(via_cam, colors=[[60, 200, 60]], radii=0.003))
             rec.log("base/board_via_robot", rr.Points3D(via_robot, colors=[[230, 40, 40]], radii=0.002))
             if images is not None and K is not None:
-                rec.log(
-                    "base/camera/image", rr.Image(np.ascontiguousarray(images[i][..., ::-1])).compress(jpeg_quality=85)
-                )
+                rec.log("base/camera/image", rr.Image(np.ascontiguousarray(images[i])).compress(jpeg_quality=85))
             if names is not None:
                 rec.log("view_name", rr.TextLog(str(names[i])))

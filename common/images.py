@@ -13,10 +13,11 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
+from common.errors import InputError
 from common.files import write_bytes_atomic
 
 
-class UnreadableImage(ValueError):
+class UnreadableImage(InputError):
     """A file that is missing, unreadable or not an image of the expected kind."""
 
 

@@ -32,13 +32,16 @@ from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 from typing import Any
 
+from common.errors import InputError
+
 REPO = Path(__file__).resolve().parents[1]
-RUNTIME_EXCLUDES = [".venv", "data", "runs", "assets/generated", ".git", "*.rrd", "*.pt", "*.onnx"]
+# gitignore syntax; the shipped detector weights (package data) travel with the code, other checkpoints do not
+RUNTIME_EXCLUDES = [".venv", "data", "runs", ".git", "*.rrd", "*.pt", "!/detector/weights/best.pt", "*.onnx"]
 MAX_POOL_RESTARTS = 8
 """A local run gives up after its pool broke this many times."""
 
 
-class ScaleOutError(ValueError):
+class ScaleOutError(InputError):
     """A bad Ray address or an unreachable cluster (bad input: one line, exit status 2)."""
 
 

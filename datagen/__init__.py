@@ -18,8 +18,8 @@ PhysX settles loose objects) -> a renderer (``sim.render_sapien.SapienRenderer``
 depth, per-pixel object index) -> ``labels.view_annotations`` (RLE masks,
 tight boxes, visibility) -> ``generate`` (atomic files, shards, resume, merge).
 
-Output contract (read by detector/, pose/ and external tools)
--------------------------------------------------------------
+Output contract (read by :func:`dataset.read_split` alone)
+----------------------------------------------------------
 ::
 
     OUT/images/<split>/<image_id:06d>.png     RGB

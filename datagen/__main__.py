@@ -3,44 +3,37 @@
 from __future__ import annotations
 
 import argparse
-import sys
+from collections.abc import Sequence
 from pathlib import Path
 
+from common.cli import Parser, fractions, int_in, nonnegative_int, positive_int, run_command
 from datagen.config import GenConfig
-from datagen.generate import RENDERERS, DatasetError, generate
-from sim.render_pyrender import PyrenderUnavailable
+from datagen.generate import RENDERERS, generate
 from sim.sampling import ViewConfig
-from sim.vulkan import RenderDeviceError
 from sim.workcell import CameraModel
 
 
-def _splits(text: str) -> tuple[float, float, float]:
-    parts = text.split(",")
-    try:
-        vals = tuple(float(p) for p in parts)
-    except ValueError:
-        raise argparse.ArgumentTypeError(
-            f"expected three comma-separated fractions like 0.8,0.1,0.1, got {text!r}"
-        ) from None
-    if len(vals) != 3:
-        raise argparse.ArgumentTypeError(f"expected three comma-separated fractions like 0.8,0.1,0.1, got {text!r}")
-    return vals  # type: ignore[return-value]
-
-
-def generate_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
-        prog="python -m datagen", description="Render a labelled synthetic workstation dataset."
-    )
+def generate_parser() -> Parser:
+    p = Parser(prog="python -m datagen", description="Render a labelled synthetic workstation dataset.")
     p.add_argument("--out", type=Path, required=True, help="output folder")
-    p.add_argument("--scenes", type=int, default=120, help="number of scenes")
-    p.add_argument("--views", type=int, default=10, help="camera views per scene (view 0 = workstation camera)")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--width", type=int, default=640)
-    p.add_argument("--height", type=int, default=480)
-    p.add_argument("--workers", type=int, default=1, help="local processes, one SAPIEN scene each")
-    p.add_argument("--splits", type=_splits, default=(0.8, 0.1, 0.1), help="train,val,test fractions (by scene)")
+    p.add_argument("--scenes", type=positive_int, default=120, help="number of scenes")
+    p.add_argument(
+        "--views", type=positive_int, default=10, help="camera views per scene (view 0 = workstation camera)"
+    )
+    p.add_argument("--seed", type=nonnegative_int, default=0)
+    p.add_argument("--width", type=int_in(16, 4096), default=640, help="image width in pixels (16..4096)")
+    p.add_argument("--height", type=int_in(16, 4096), default=480, help="image height in pixels (16..4096)")
+    p.add_argument("--workers", type=positive_int, default=1, help="local processes, one SAPIEN scene each")
+    p.add_argument(
+        "--splits",
+        type=fractions(3, "0.8,0.1,0.1"),
+        default=(0.8, 0.1, 0.1),
+        help="train,val,test fractions (by scene), summing to 1",
+    )
     p.add_argument("--depth-noise", choices=["none", "kinect"], default="none")
-    p.add_argument("--renderer", default="sapien", help="sapien (Vulkan) or pyrender (OpenGL through EGL)")
+    p.add_argument(
+        "--renderer", choices=RENDERERS, default="sapien", help="sapien (Vulkan) or pyrender (OpenGL through EGL)"
+    )
     p.add_argument(
         "--ray",
         metavar="ADDRESS",
@@ -52,67 +45,60 @@ def generate_parser() -> argparse.ArgumentParser:
     return p
 
 
-def show_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
-        prog="python -m datagen show", description="Draw a dataset's labels on a contact sheet."
-    )
+def show_parser() -> Parser:
+    p = Parser(prog="python -m datagen show", description="Draw a dataset's labels on a contact sheet.")
     p.add_argument("data", type=Path)
     p.add_argument("--split", default="train")
-    p.add_argument("--n", type=int, default=16)
+    p.add_argument("--n", type=positive_int, default=16, help="images on the sheet")
     p.add_argument(
         "--out", type=Path, default=None, help="sheet PNG (default DATA/preview.png); the .rrd recording goes beside it"
     )
     return p
 
 
-def main(argv: list[str] | None = None) -> int:
-    argv = sys.argv[1:] if argv is None else argv
-    try:
-        if argv[:1] == ["show"]:
-            from datagen.preview import write_contact_sheet
+def cmd_show(a: argparse.Namespace) -> int:
+    from datagen.preview import write_contact_sheet
+    from datagen.recording import write_recording
 
-            a = show_parser().parse_args(argv[1:])
-            if a.n < 1:
-                raise DatasetError(f"--n must be >= 1, got {a.n}")
-            from datagen.recording import write_recording
+    sheet = write_contact_sheet(a.data, a.out or a.data / "preview.png", a.split, a.n)
+    rrd = write_recording(a.data, sheet.with_suffix(".rrd"), a.split, a.n)
+    print(f"datagen: wrote {sheet} and {rrd} (open it with: rerun {rrd})")
+    return 0
 
-            sheet = write_contact_sheet(a.data, a.out or a.data / "preview.png", a.split, a.n)
-            rrd = write_recording(a.data, sheet.with_suffix(".rrd"), a.split, a.n)
-            print(f"datagen: wrote {sheet} and {rrd} (open it with: rerun {rrd})")
-            return 0
-        a = generate_parser().parse_args(argv)
-        cfg = GenConfig(
-            scenes=a.scenes,
-            views=a.views,
-            seed=a.seed,
-            splits=a.splits,
-            depth_noise=a.depth_noise,
-            renderer=a.renderer,
-            view=ViewConfig(camera=CameraModel(width=a.width, height=a.height)),
-        )
-        if a.renderer not in RENDERERS:
-            raise DatasetError(f"--renderer {a.renderer!r} is not available; expected one of {', '.join(RENDERERS)}")
-        if a.ray is not None:
-            from datagen.scaleout import check_address, ray_executor
 
-            check_address(a.ray)
-            meta = generate(cfg, a.out, workers=a.workers, overwrite=a.overwrite, executor=ray_executor(a.ray))
-        else:
-            meta = generate(cfg, a.out, workers=a.workers, overwrite=a.overwrite)
-        c = meta["counts"]
-        print(
-            "datagen: "
-            + ", ".join(f"{s}: {c[s]['images']} images / {c[s]['annotations']} labels" for s in c)
-            + f" -> {a.out}"
-        )
-        if a.preview:
-            from datagen.preview import write_contact_sheet
+def cmd_generate(a: argparse.Namespace) -> int:
+    cfg = GenConfig(
+        scenes=a.scenes,
+        views=a.views,
+        seed=a.seed,
+        splits=a.splits,
+        depth_noise=a.depth_noise,
+        renderer=a.renderer,
+        view=ViewConfig(camera=CameraModel(width=a.width, height=a.height)),
+    )
+    if a.ray is not None:
+        from datagen.scaleout import check_address, ray_executor
 
-            print(f"datagen: wrote {write_contact_sheet(a.out, a.out / 'preview.png')}")
-        return 0
-    except (DatasetError, FileNotFoundError, ValueError, RenderDeviceError, PyrenderUnavailable) as exc:
-        print(f"datagen: error: {exc}", file=sys.stderr)
-        return 2
+        check_address(a.ray)
+        meta = generate(cfg, a.out, workers=a.workers, overwrite=a.overwrite, executor=ray_executor(a.ray))
+    else:
+        meta = generate(cfg, a.out, workers=a.workers, overwrite=a.overwrite)
+    c = meta["counts"]
+    print(
+        "datagen: "
+        + ", ".join(f"{s}: {c[s]['images']} images / {c[s]['annotations']} labels" for s in c)
+        + f" -> {a.out}"
+    )
+    if a.preview:
+        from datagen.preview import write_contact_sheet
+
+        print(f"datagen: wrote {write_contact_sheet(a.out, a.out / 'preview.png')}")
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the CLI; returns the exit status (see common.cli: 2 bad input, 1 a bug)."""
+    return run_command(argv, (generate_parser, cmd_generate), show=(show_parser, cmd_show))
 
 
 if __name__ == "__main__":

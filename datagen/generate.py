@@ -28,6 +28,7 @@ from typing import Any, Protocol
 import numpy as np
 from tqdm import tqdm
 
+from common.errors import InputError
 from common.files import remove_stale_temporaries, write_bytes_atomic, write_json_atomic
 from common.images import encode_png
 from datagen.config import SPLIT_NAMES, GenConfig
@@ -43,8 +44,8 @@ STAGES = ("scene", "render", "labels", "write")
 RENDERERS = ("sapien", "pyrender")
 
 
-class DatasetError(ValueError):
-    """The output folder or the arguments are not usable (reported as a one-line CLI error)."""
+class DatagenError(InputError):
+    """The output folder or the arguments are not usable (reported as a one-line CLI error, exit status 2)."""
 
 
 def config_digest(cfg: GenConfig) -> str:
@@ -99,7 +100,7 @@ def make_renderer(cfg: GenConfig) -> Renderer:
         from sim.render_pyrender import PyrenderRenderer
 
         return PyrenderRenderer(cfg.view.camera)
-    raise DatasetError(f"unknown renderer {cfg.renderer!r}; expected sapien or pyrender")
+    raise DatagenError(f"unknown renderer {cfg.renderer!r}; expected sapien or pyrender")
 
 
 def render_scene(cfg: GenConfig, scene_id: int, split: str, renderer: Renderer) -> tuple[SceneResult, dict[str, bytes]]:
@@ -203,7 +204,7 @@ def run_local(
 
 # ---------------------------------------------------------------- driver side
 def check_config(cfg: GenConfig) -> None:
-    """Raise DatasetError for impossible numbers."""
+    """Raise DatagenError for impossible numbers."""
     cam = cfg.view.camera
     problems = []
     if cfg.scenes < 1:
@@ -221,34 +222,34 @@ def check_config(cfg: GenConfig) -> None:
             f"clamps per scene must satisfy 0 < min <= max, got {cfg.scene.min_clamps}..{cfg.scene.max_clamps}"
         )
     if problems:
-        raise DatasetError("; ".join(problems))
+        raise DatagenError("; ".join(problems))
 
 
 def prepare_output(cfg: GenConfig, out: Path, overwrite: bool) -> bool:
     """Make ``out`` ready; return True when it already holds this exact, complete dataset.
 
-    Refuses (DatasetError) a folder holding a dataset made with other arguments
+    Refuses (DatagenError) a folder holding a dataset made with other arguments
     or unrelated files, unless ``overwrite``, which removes only the dataset's
     own files and says so.
     """
     meta_path = out / "dataset.json"
     if out.exists() and not out.is_dir():
-        raise DatasetError(f"--out {out} exists and is not a folder")
+        raise DatagenError(f"--out {out} exists and is not a folder")
     if meta_path.exists():
         try:
             meta = json.loads(meta_path.read_text())
         except (OSError, json.JSONDecodeError) as exc:
-            raise DatasetError(f"{meta_path} is unreadable ({exc}); use --overwrite to start again") from exc
+            raise DatagenError(f"{meta_path} is unreadable ({exc}); use --overwrite to start again") from exc
         same = meta.get("config_digest") == config_digest(cfg)
         if same and not overwrite and meta.get("status") == "complete":
             return True
         if not same and not overwrite:
-            raise DatasetError(
+            raise DatagenError(
                 f"{out} holds a dataset made with other arguments (config {meta.get('config_digest')}, "
                 f"now {config_digest(cfg)}); choose another --out or pass --overwrite"
             )
     elif out.exists() and any(out.iterdir()) and not overwrite:
-        raise DatasetError(f"--out {out} is not empty and holds no dataset.json; choose an empty folder or --overwrite")
+        raise DatagenError(f"--out {out} is not empty and holds no dataset.json; choose an empty folder or --overwrite")
     if overwrite and out.exists():
         for sub in ("images", "depth", "annotations", PARTS, "dataset.json", "preview.png"):
             p = out / sub
@@ -264,7 +265,7 @@ def prepare_output(cfg: GenConfig, out: Path, overwrite: bool) -> bool:
         probe.write_text("ok")
         probe.unlink()
     except OSError as exc:
-        raise DatasetError(f"--out {out} is not writable ({exc.strerror})") from exc
+        raise DatagenError(f"--out {out} is not writable ({exc.strerror})") from exc
     remove_stale_temporaries(out)
     return False
 
@@ -353,7 +354,7 @@ def generate(
     """Generate (or finish) the dataset ``cfg`` in ``out``; returns dataset.json's content."""
     check_config(cfg)
     if workers < 1:
-        raise DatasetError(f"--workers must be >= 1, got {workers}")
+        raise DatagenError(f"--workers must be >= 1, got {workers}")
     if prepare_output(cfg, out, overwrite):
         print(f"datagen: {out} already holds this dataset, complete; nothing to do")
         return json.loads((out / "dataset.json").read_text())

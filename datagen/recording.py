@@ -21,38 +21,36 @@ from pathlib import Path
 
 import numpy as np
 
-from common.images import read_depth_png, read_rgb
 from common.recording import log_camera_view, rerun_recording
-from datagen.io import read_split
 from datagen.preview import COLORS
+from dataset import read_split
 
 
 def write_recording(data_dir: Path, out: Path, split: str = "train", n: int = 16, max_points: int = 40000) -> Path:
     """Write the recording of the first ``n`` images of ``split`` to ``out`` (.rrd) and return its path."""
     import rerun as rr
 
-    coco, by_image = read_split(data_dir, split)
-    names = {c["id"]: c["name"] for c in coco["categories"]}
+    records = read_split(data_dir, split)
+    names = records.names
 
     with rerun_recording(out, "tidybot-datagen") as rec:
-        for step, im in enumerate(coco["images"][:n]):
+        for step, im in enumerate(records.images[:n]):
             rec.set_time("image", sequence=step)
-            rgb = read_rgb(data_dir / im["file_name"])
-            depth = read_depth_png(data_dir / im["depth_file"], im["depth_scale"])
-            log_camera_view(rec, rgb, depth, np.asarray(im["K"]), np.asarray(im["T_world_camera"]), max_points)
-            anns = by_image.get(im["id"], [])
+            cam = im.require_camera()
+            log_camera_view(rec, im.rgb(), cam.depth(), cam.K, cam.T_base_camera, max_points)
+            anns = im.annotations
             rec.log(
                 "world/camera/image/labels",
                 rr.Boxes2D(
-                    array=np.asarray([a["bbox"] for a in anns], dtype=np.float64).reshape(-1, 4),
+                    array=np.asarray([a.bbox for a in anns], dtype=np.float64).reshape(-1, 4),
                     array_format=rr.Box2DFormat.XYWH,
-                    labels=[names[a["category_id"]] for a in anns],
-                    colors=[COLORS.get(a["category_id"], (255, 255, 255)) for a in anns],
+                    labels=[names[a.category_id] for a in anns],
+                    colors=[COLORS.get(a.category_id, (255, 255, 255)) for a in anns],
                 ),
             )
             rec.log("world/objects", rr.Clear(recursive=True))
             for a in anns:
-                To = np.asarray(a["T_world_object"])
-                path = f"world/objects/{a.get('object_name', a['id'])}"
+                To = a.require_pose()
+                path = f"world/objects/{a.object_name or a.id}"
                 rec.log(path, rr.Transform3D(translation=To[:3, 3], mat3x3=To[:3, :3]), rr.TransformAxes3D(0.03))
     return out

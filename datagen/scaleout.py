@@ -16,15 +16,15 @@ from typing import Any
 
 from common import scaleout
 from datagen.config import GenConfig
-from datagen.generate import DatasetError, SceneResult, make_renderer, render_scene, write_scene
+from datagen.generate import DatagenError, SceneResult, make_renderer, render_scene, write_scene
 
 
 def check_address(address: str) -> None:
-    """Fail fast with DatasetError when ``HOST:PORT`` cannot be reached (``local``/``auto`` pass)."""
+    """Fail fast with DatagenError when ``HOST:PORT`` cannot be reached (``local``/``auto`` pass)."""
     try:
         scaleout.check_address(address)
     except scaleout.ScaleOutError as exc:
-        raise DatasetError(str(exc)) from None
+        raise DatagenError(str(exc)) from None
 
 
 class SceneRenderer:
@@ -48,8 +48,8 @@ def ray_executor(address: str, on_start: Callable[[list[Any]], None] | None = No
                 write_scene(out, res, files)
                 yield res
         except scaleout.ScaleOutError as exc:
-            raise DatasetError(str(exc)) from None
+            raise DatagenError(str(exc)) from None
         except scaleout.WorkersDied as exc:
-            raise DatasetError(str(exc)) from exc
+            raise DatagenError(str(exc)) from exc
 
     return run

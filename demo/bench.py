@@ -35,6 +35,7 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
+from common.errors import InputError
 from common.files import write_json_atomic
 from demo.accounting import OUTCOMES
 from demo.pipeline import DemoConfig, run_episode
@@ -50,7 +51,7 @@ EPISODE_THREADS = 1
 core count or on how many episodes run side by side."""
 
 
-class BenchError(ValueError):
+class BenchError(InputError):
     """Bad arguments or an unusable output folder (one line, exit status 2)."""
 
 

@@ -31,7 +31,7 @@ is executable, the clamp is given up.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -39,7 +39,7 @@ import numpy as np
 from demo import accounting, collision, planning
 from demo.accounting import Watch
 from demo.motion import Unreachable, joint_path, segment_times, straight_line
-from demo.records import Attempt
+from demo.records import Attempt, LookFrame
 from pose.records import ObjectPose
 from sim import robot
 from sim.workcell import BIN_WALL
@@ -148,7 +148,7 @@ class Cleanup:
         self.workcell = collision.workcell_boxes(self.T_bin)
         self.memory = Memory()
         self.targeted: set[str] = set()  # true clamps aimed at (accounting only)
-        self.frames: list[dict[str, Any]] = []  # per look, for the picture and the recording
+        self.frames: list[LookFrame] = []  # per look, for the picture and the recording
         self.looks: list[dict[str, Any]] = []  # per look, what was seen against the truth (for the report)
         self.kept_places: list[np.ndarray] = []  # where any look kept a clamp estimate (3,), m
         self.fitted_places: list[np.ndarray] = []  # where the last look saw a detection that fits well, m
@@ -170,17 +170,15 @@ class Cleanup:
         ]
         self.looks.append(accounting.look_summary(poses, ok, skipped, self.world))
         self.frames.append(
-            {
-                "rgb": capture.rgb,
-                "depth": capture.depth,
-                "K": self.perception.calib.K,
-                "T_base_camera": self.perception.calib.T_base_camera,
-                "poses": kept,
-                "estimated": [p.T_base_object for p in kept],
-                "truth": {n: self.world.pose_of(n) for n in self.world.on_table()},
-                "plans": {},
-                "refused": [p for p, k in zip(poses, ok) if not k],
-            }
+            LookFrame(
+                rgb=capture.rgb,
+                depth=capture.depth,
+                K=self.perception.calib.K,
+                T_base_camera=self.perception.calib.T_base_camera,
+                poses=kept,
+                refused=[p for p, k in zip(poses, ok) if not k],
+                truth={n: self.world.pose_of(n) for n in self.world.on_table()},
+            )
         )
         return [p for p in kept if self.on_table(p.T_base_object[:3, 3])]
 
@@ -249,7 +247,7 @@ class Cleanup:
         frame = self.frames[-1]
         scene = collision.Scene(
             self.workcell,
-            collision.obstacle_points(frame["depth"], frame["K"], frame["T_base_camera"], target.T_base_object),
+            collision.obstacle_points(frame.depth, frame.K, frame.T_base_camera, target.T_base_object),
         )
         try:
             cycle = self.planner.cycle(
@@ -260,7 +258,7 @@ class Cleanup:
             self.memory.give_up(p)
         if not failed:
             plan_name = f"{cycle.grasp.name} {cycle.pick.name} / {cycle.place.name}"
-            self.frames[-1]["plans"] = {"pick": cycle.pick.positions, "place": cycle.place.positions}
+            self.frames[-1] = replace(frame, plans={"pick": cycle.pick.positions, "place": cycle.place.positions})
             self.execute(cycle, watch)
             self.memory.note(p)
             self.go_home()

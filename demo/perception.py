@@ -1,15 +1,14 @@
 """What the robot knows of its table: a calibrated camera, the detector and the pose estimator.
 
-The demo calibrates the workstation camera with the toolkit's own CLI
-(capture-sim, intrinsics, handeye), exactly as a user would, and from then
-on sees the table only through that calibration: detections from the shipped
-detector, depth from the noisy sensor, clamp poses from :mod:`pose`.
+The demo calibrates the workstation camera with the procedures behind the
+toolkit's own CLI (:mod:`calibration.pipeline`: capture-sim, intrinsics,
+handeye --refine-intrinsics), writing the files a user's run writes, and from
+then on sees the table only through that calibration: detections from the
+shipped detector, depth from the noisy sensor, clamp poses from :mod:`pose`.
 """
 
 from __future__ import annotations
 
-import contextlib
-import io
 import json
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -19,9 +18,8 @@ import cv2
 import numpy as np
 
 from calibration import load_handeye
-from calibration.cli import main as calibration_cli
 from common.files import write_json_atomic
-from geometry.transforms import invert_transform, rotation_error_deg, transform_points
+from geometry.transforms import invert_transform, transform_error, transform_points
 from sim.world import Capture
 
 
@@ -35,20 +33,8 @@ class Calibration:
 
     def errors(self, T_base_camera_true: np.ndarray) -> dict[str, float]:
         """Rotation (deg) and translation (mm) error against the true camera pose."""
-        d = invert_transform(T_base_camera_true) @ self.T_base_camera
-        return {
-            "rotation_deg": round(rotation_error_deg(np.eye(3), d[:3, :3]), 4),
-            "translation_mm": round(float(np.linalg.norm(d[:3, 3])) * 1000, 3),
-        }
-
-
-def _cli(args: list[str]) -> None:
-    """Run a calibration subcommand quietly; raise with its message if it fails."""
-    buf = io.StringIO()
-    with contextlib.redirect_stdout(buf), contextlib.redirect_stderr(buf):
-        code = calibration_cli(args)
-    if code != 0:
-        raise RuntimeError(f"calibration {args[0]} failed: {buf.getvalue().strip().splitlines()[-1:]}")
+        rotation_deg, translation_mm = transform_error(T_base_camera_true, self.T_base_camera)
+        return {"rotation_deg": round(rotation_deg, 4), "translation_mm": round(translation_mm, 3)}
 
 
 INLIER_M = 0.003
@@ -61,6 +47,8 @@ SPLIT_EXTENT_MM = 55.0
 """A badly fitting detection whose points span more than this (mm) may be two clamps: a clamp spans 45."""
 CALIBRATION_SUPERSAMPLE = 2
 """Chessboard views are rendered at this multiple of the camera's size and area-averaged (anti-aliased corners)."""
+CALIBRATION_BOARD = (9, 6, 0.03)
+"""The chessboard on the gripper: inner corners (columns, rows) and square size (m), capture-sim's default."""
 _CAPTURE_SCENES: dict[Any, Any] = {}
 
 
@@ -79,27 +67,53 @@ def capture_scene(config: Any) -> Any:
     return _CAPTURE_SCENES[key]
 
 
+def calibrate_folder(folder: Path, poses: int, seed: int) -> None:
+    """Capture chessboard views in the simulated workcell and calibrate, into ``folder``.
+
+    Writes what ``python -m calibration capture-sim``, ``intrinsics`` and ``handeye
+    --refine-intrinsics`` write with the same settings (quiet, overwriting): ``capture/``,
+    ``camera.json`` and ``camera_viz/``, ``handeye.json`` and ``handeye_viz/``.
+    """
+    from calibration.board import Chessboard
+    from calibration.bundle import BundleConfig
+    from calibration.capture import CaptureConfig, simulate, write_capture
+    from calibration.io import write_json
+    from calibration.pipeline import (
+        intrinsics_report,
+        run_handeye_images,
+        run_intrinsics,
+        write_handeye_viz,
+        write_intrinsics_viz,
+    )
+    from calibration.render import RenderConfig
+
+    board = Chessboard(*CALIBRATION_BOARD)
+    cap, camera = folder / "capture", folder / "camera.json"
+    config = CaptureConfig(
+        n_poses=poses, seed=seed, board=board, render=RenderConfig(supersample=CALIBRATION_SUPERSAMPLE)
+    )
+    write_capture(simulate(config, capture_scene(config), progress=False), config, cap, overwrite=True)
+    intrinsics, detections = run_intrinsics(cap / "images", board, progress=False)
+    write_json(camera, intrinsics_report(intrinsics, board), overwrite=True)
+    write_intrinsics_viz(folder / "camera_viz", detections, board, intrinsics, overwrite=True)
+    # the intrinsics refined with the hand-eye chain, the distortion model chosen by the corners
+    run = run_handeye_images(
+        cap / "images", cap / "robot_poses.json", camera, board, progress=False, bundle=BundleConfig(intrinsics=True)
+    )
+    write_json(folder / "handeye.json", run.report, overwrite=True)
+    write_handeye_viz(folder / "handeye_viz", run, overwrite=True)
+
+
 def calibrate(folder: Path, poses: int, seed: int) -> Calibration:
-    """Capture chessboard views in the simulated workcell and calibrate.
+    """Capture chessboard views in the simulated workcell and calibrate (:func:`calibrate_folder`).
 
     A finished calibration in ``folder`` made with the same ``poses`` and ``seed`` is reused.
     """
-    from calibration.capture import CaptureConfig, simulate, write_capture
-    from calibration.render import RenderConfig
-
     handeye = folder / "handeye.json"
     params = {"poses": poses, "seed": seed, "supersample": CALIBRATION_SUPERSAMPLE}
     stamp = folder / "params.json"
     if not (handeye.exists() and stamp.exists() and json.loads(stamp.read_text()) == params):
-        cap = folder / "capture"
-        config = CaptureConfig(n_poses=poses, seed=seed, render=RenderConfig(supersample=CALIBRATION_SUPERSAMPLE))
-        write_capture(simulate(config, capture_scene(config), progress=False), config, cap, overwrite=True)
-        board = ["--board", "9x6", "--square", "0.03"]
-        _cli(["intrinsics", "--images", str(cap / "images"), *board, "--out", str(folder / "camera.json"),
-              "--quiet", "--overwrite"])  # fmt: skip
-        _cli(["handeye", "--images", str(cap / "images"), "--robot-poses", str(cap / "robot_poses.json"),
-              "--camera", str(folder / "camera.json"), *board, "--refine-intrinsics", "--out", str(handeye),
-              "--quiet", "--overwrite"])  # fmt: skip
+        calibrate_folder(folder, poses, seed)
         write_json_atomic(stamp, params)
     report = json.loads(handeye.read_text())
     K = np.asarray(report.get("camera_refined", report["camera"])["K"], dtype=np.float64)

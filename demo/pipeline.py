@@ -7,9 +7,10 @@ Stages (each writes into the run folder ``OUT``):
    bench the whole task (``scene="task"``): clamps anywhere in the zone the
    detector was trained on, the bin on the right or on the left, nothing
    filtered out;
-2. ``calibration/``: the robot shows a chessboard to the workstation camera
-   (``python -m calibration capture-sim``), intrinsics and eye-to-hand
-   calibration recover K and ``T_base_camera``;
+2. ``calibration/``: the robot shows a chessboard to the workstation camera,
+   intrinsics and eye-to-hand calibration recover K and ``T_base_camera``
+   (:func:`demo.perception.calibrate`: what ``python -m calibration
+   capture-sim``, ``intrinsics`` and ``handeye --refine-intrinsics`` do);
 3. ``skills/``: the simulated teacher demonstrates picking and placing (the bin
    on the right only, as in the thesis), the learner turns the demonstrations
    into skills (KMP); a bench teaches once and shares them;
@@ -25,9 +26,11 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
+from common.errors import InputError
 from common.files import write_json_atomic
 from demo import planning, teacher
 from demo.cleanup import Cleanup, LookConfig
@@ -38,6 +41,9 @@ from sim import workcell as wc
 from sim.records import CATEGORIES, SceneSpec
 from sim.sampling import SceneConfig, ViewConfig, sample_scene
 from sim.world import World
+
+if TYPE_CHECKING:
+    from demo.perception import Perception
 
 CATEGORY_NAME: dict[int, str] = {c["id"]: c["name"] for c in CATEGORIES}
 SCENES = ("demo", "task")
@@ -75,9 +81,9 @@ def demo_scene(cfg: DemoConfig, view: ViewConfig) -> SceneSpec:
         bin_near = bool(bins) and np.hypot(*bins[0].T_world_object[:2, 3]) < cfg.bin_reach
         if near and bin_near and len(clamps) >= cfg.min_clamps:
             return spec
-    raise RuntimeError(
+    raise InputError(
         f"no scene of seed {cfg.seed} has {cfg.min_clamps}+ clamps within {cfg.reach} m"
-        f" and a bin within {cfg.bin_reach} m"
+        f" and a bin within {cfg.bin_reach} m; try another --seed or fewer --clamps"
     )
 
 
@@ -113,21 +119,35 @@ def account_leftovers(report: Report, world: World, targeted: set[str]) -> None:
     report.placed_reachable = sum(r.placed and r.reachable for r in report.clamp_records)
 
 
-def run_episode(cfg: DemoConfig, out: Path, skills: Skills, progress: bool = False) -> tuple[Report, Cleanup]:
-    """Calibrate and clear one scene with ``skills``; writes ``out/report.json``."""
-    from demo.perception import Perception, calibrate
-
-    t_wall = time.perf_counter()
-    out.mkdir(parents=True, exist_ok=True)
+def episode_world(cfg: DemoConfig) -> World:
+    """The episode's simulated workstation: the scene of ``cfg.scene`` and the camera's depth model."""
     view = ViewConfig()
     spec = demo_scene(cfg, view) if cfg.scene == "demo" else task_scene(cfg, view)
-    world = World(spec, view.camera, cfg.depth_noise, cfg.seed)
+    return World(spec, view.camera, cfg.depth_noise, cfg.seed)
+
+
+def start_report(cfg: DemoConfig, world: World) -> Report:
+    """The episode's report before anything moved: the settings, the bin's side and every clamp."""
     bin_side = "left" if world.pose_of("bin")[1, 3] > 0 else "right"
     report = Report(cfg.seed, cfg.scene, bin_side, cfg.planner, len(world.clamp_names()))
     report.clamp_records = clamp_records(world)
-    calib = calibrate(out / "calibration", cfg.calibration_poses, cfg.seed)
-    report.calibration = {**calib.errors(wc.workstation_camera_pose()), "poses": cfg.calibration_poses}
-    perception = Perception(calib, cfg.weights, cfg.min_score)
+    return report
+
+
+def calibrated_perception(cfg: DemoConfig, folder: Path) -> tuple[Perception, dict[str, float]]:
+    """Calibrate the camera into ``folder``; the perception behind it, and the calibration's error against
+    the true camera pose (rotation deg, translation mm, chessboard poses) for the report."""
+    from demo.perception import Perception, calibrate
+
+    calib = calibrate(folder, cfg.calibration_poses, cfg.seed)
+    errors = {**calib.errors(wc.workstation_camera_pose()), "poses": cfg.calibration_poses}
+    return Perception(calib, cfg.weights, cfg.min_score), errors
+
+
+def clear_table(
+    cfg: DemoConfig, world: World, perception: Perception, skills: Skills, report: Report, progress: bool
+) -> Cleanup:
+    """Run the cleanup loop; fill the report's attempts, looks and the account of every clamp."""
     cleanup = Cleanup(world, perception, skills.as_dict(), cfg.planner, LookConfig(min_score=cfg.min_score))
     max_attempts = cfg.max_attempts or 2 * report.clamps + 2
     report.attempts = cleanup.run(max_attempts, progress)
@@ -135,21 +155,37 @@ def run_episode(cfg: DemoConfig, out: Path, skills: Skills, progress: bool = Fal
     for a in report.attempts:
         a.category = CATEGORY_NAME.get(int(a.category), a.category)
     account_leftovers(report, world, cleanup.targeted)
+    return cleanup
+
+
+def write_report(out: Path, report: Report) -> None:
+    """Write ``out/report.json``, atomically."""
+    write_json_atomic(out / "report.json", report.to_dict(), indent=2)
+
+
+def run_episode(cfg: DemoConfig, out: Path, skills: Skills, progress: bool = False) -> tuple[Report, Cleanup]:
+    """Calibrate and clear one scene with ``skills``; writes ``out/report.json``."""
+    t_wall = time.perf_counter()
+    out.mkdir(parents=True, exist_ok=True)
+    world = episode_world(cfg)
+    report = start_report(cfg, world)
+    perception, report.calibration = calibrated_perception(cfg, out / "calibration")
+    cleanup = clear_table(cfg, world, perception, skills, report, progress)
     report.wall_seconds = round(time.perf_counter() - t_wall, 1)
     report.sim_seconds = round(world.time, 1)
-    write_json_atomic(out / "report.json", report.to_dict(), indent=2)
+    write_report(out, report)
     return report, cleanup
 
 
 def run(cfg: DemoConfig, out: Path, progress: bool = True) -> Report:
     """The whole demo into ``out``: teach, run one episode, write the report, picture and recording."""
+    from demo.report import write_picture, write_recording
+
     t_wall = time.perf_counter()
     skills = teach(out / "skills", teacher.TeacherConfig(seed=cfg.seed), ik=None)
     report, cleanup = run_episode(cfg, out, skills, progress)
     report.wall_seconds = round(time.perf_counter() - t_wall, 1)
-    write_json_atomic(out / "report.json", report.to_dict(), indent=2)
-    from demo.report import write_picture, write_recording
-
+    write_report(out, report)
     write_picture(out / "demo.png", cleanup.frames[0], cleanup.world.capture().rgb)
     write_recording(out / "demo.rrd", cleanup.frames, cleanup.world.trace)
     return report

@@ -5,6 +5,10 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
+import numpy as np
+
+from pose.records import ObjectPose
+
 
 @dataclass
 class Attempt:
@@ -58,3 +62,26 @@ class Report:
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
+
+
+@dataclass(frozen=True)
+class LookFrame:
+    """One look of the cleanup loop, as the picture and the recording show it.
+
+    What the robot saw and made of it (the capture through the calibrated camera, the estimates it
+    kept and refused, the motion it planned), beside the ground truth for the recording only.
+    """
+
+    rgb: np.ndarray  # (H, W, 3) uint8, the workstation camera's image
+    depth: np.ndarray  # (H, W) float32, m along the camera's z, with sensor noise; 0 = no reading
+    K: np.ndarray  # (3, 3) px, the calibrated intrinsics (refined with the hand-eye chain)
+    T_base_camera: np.ndarray  # (4, 4) m, the calibrated camera pose: camera (OpenCV) -> base
+    poses: list[ObjectPose]  # the clamp estimates the look kept (base frame)
+    refused: list[ObjectPose]  # ... and those it refused (their depth points do not fit a clamp)
+    truth: dict[str, np.ndarray]  # true T_base_object (4, 4) of each clamp still on the table, m
+    plans: dict[str, np.ndarray] = field(default_factory=dict)  # "pick", "place": planned TCP path (n, 3), base, m
+
+    @property
+    def estimated(self) -> list[np.ndarray]:
+        """T_base_object (4, 4) of each kept estimate, m."""
+        return [p.T_base_object for p in self.poses]

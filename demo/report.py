@@ -3,14 +3,13 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
 
 import cv2
 import numpy as np
 
 from common.images import write_png_atomic
 from common.recording import log_camera_view, rerun_recording
-from demo.records import Report
+from demo.records import LookFrame, Report
 
 
 def format_report(report: Report) -> str:
@@ -48,41 +47,42 @@ def stacked(before: np.ndarray, after: np.ndarray) -> np.ndarray:
     return out
 
 
-def write_picture(path: Path, first: dict[str, Any], after: np.ndarray) -> Path:
-    """Write the before/after PNG: the first capture with its detections and estimated frames drawn, then
-    the table at the end."""
+def write_picture(path: Path, first: LookFrame, after: np.ndarray) -> Path:
+    """Write the before/after PNG: the first look's capture with its detections and estimated frames drawn,
+    then the table at the end (``after``: (H, W, 3) uint8 RGB)."""
     from pose.pictures import draw_overlay
     from pose.records import Detection
 
-    dets = [Detection(p.bbox_xyxy, p.score, p.category_id) for p in first["poses"]]
-    before = draw_overlay(first["rgb"], first["K"], first["T_base_camera"], dets, first["poses"])
+    dets = [Detection(p.bbox_xyxy, p.score, p.category_id) for p in first.poses]
+    before = draw_overlay(first.rgb, first.K, first.T_base_camera, dets, first.poses)
     write_png_atomic(path, stacked(before, after))
     return path
 
 
-def write_recording(path: Path, frames: list[dict[str, Any]], trace: list[tuple[float, np.ndarray]]) -> Path:
-    """A rerun recording: per attempt the camera view, depth points, estimated and true clamp frames and
-    planned paths; the executed TCP path on the ``sim_time`` timeline."""
+def write_recording(path: Path, frames: list[LookFrame], trace: list[tuple[float, np.ndarray]]) -> Path:
+    """A rerun recording: per look the camera view, depth points, estimated and true clamp frames and
+    planned paths on the ``attempt`` timeline; the executed TCP path (``trace``: simulated time s, position
+    (3,) m in the base frame) on the ``sim_time`` timeline."""
     import rerun as rr
 
     with rerun_recording(path, "tidybot-demo") as rec:
         for k, f in enumerate(frames):
             rec.set_time("attempt", sequence=k)
-            log_camera_view(rec, f["rgb"], f["depth"], f["K"], f["T_base_camera"])
+            log_camera_view(rec, f.rgb, f.depth, f.K, f.T_base_camera)
             rec.log("world/estimated", rr.Clear(recursive=True))
-            for i, Te in enumerate(f["estimated"]):
+            for i, Te in enumerate(f.estimated):
                 rec.log(
                     f"world/estimated/{i}",
                     rr.Transform3D(translation=Te[:3, 3], mat3x3=Te[:3, :3]),
                     rr.TransformAxes3D(0.04),
                 )
-            for name, Tt in f["truth"].items():
+            for name, Tt in f.truth.items():
                 rec.log(
                     f"world/true/{name}",
                     rr.Transform3D(translation=Tt[:3, 3], mat3x3=Tt[:3, :3]),
                     rr.TransformAxes3D(0.025),
                 )
-            for name, positions in f.get("plans", {}).items():
+            for name, positions in f.plans.items():
                 rec.log(f"world/plan/{name}", rr.LineStrips3D([positions]))
         for t, p in trace:
             rec.set_time("sim_time", duration=float(t))

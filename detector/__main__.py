@@ -7,12 +7,13 @@
     python -m detector eval --weights runs/NAME/best.pt --data DIR --split test [--json m.json --plots DIR]
     python -m detector predict --weights W --data DIR --split test --out preds.json   # COCO results
     python -m detector predict --weights W a.png b.jpg [--out dets.json] [--draw DIR] [--conf 0.25]
-    python -m detector export --weights W --out model.onnx [--imgsz 640x480 --opset 17]
+    python -m detector export --weights W --out model.onnx [--imgsz 640x480 --opset 18]
 
 A run folder holds ``last.pt`` (resumable), ``best.pt`` (inference weights,
 class list and configs, a few MB), ``metrics.csv``, ``curves.png`` and
 ``args.json``.  Errors in the input (files, arguments, weights) print one
-line and exit with status 2.  Outputs are written atomically and never
+line and exit with status 2; an internal error prints its traceback and exits
+with status 1 (:mod:`common.cli`).  Outputs are written atomically and never
 replace an existing file without ``--overwrite`` (``train --resume``
 continues its own run folder).
 """
@@ -24,27 +25,21 @@ import dataclasses
 import json
 import logging
 import sys
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, NoReturn
+from typing import Any
 
-from common.files import OutputExistsError, check_writable
+from common.cli import Parser, fraction, image_size, int_in, nonnegative_int, positive_int, run
+from common.files import check_writable
 from detector.config import (
     SECTIONS,
     DetectorError,
-    parse_imgsz,
     parse_set_options,
     parse_value,
     with_overrides,
 )
 
 log = logging.getLogger("detector")
-
-
-class OneLineParser(argparse.ArgumentParser):
-    """argparse that reports a usage error as one line (and exit status 2)."""
-
-    def error(self, message: str) -> NoReturn:
-        self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
 
 
 class _Formatter(logging.Formatter):
@@ -61,19 +56,29 @@ def setup_logging() -> None:
     log.propagate = False
 
 
-def build_parser() -> argparse.ArgumentParser:
-    p = OneLineParser(prog="python -m detector", description="Compact YOLO-style clamp detector.")
-    sub = p.add_subparsers(dest="command", required=True, parser_class=OneLineParser)
+IMGSZ = image_size(32, 4096)
+"""--imgsz: WIDTHxHEIGHT or SIZE; the network also needs multiples of 32 (detector.model.check_input_size)."""
+OPSET = int_in(7, 23)
+"""--opset: the opsets torch.onnx names (torch.onnx._constants.ONNX_MIN_OPSET .. ONNX_MAX_OPSET)."""
+
+
+def build_parser() -> Parser:
+    p = Parser(prog="python -m detector", description="Compact YOLO-style clamp detector.")
+    sub = p.add_subparsers(dest="command", required=True)
 
     t = sub.add_parser("train", help="train a model (or --resume one)")
     t.add_argument("--data", required=True, type=Path, help="data set folder (datagen output)")
     t.add_argument("--out", required=True, type=Path, help="run folder, e.g. runs/NAME")
-    t.add_argument("--epochs", type=int, help="default 60")
-    t.add_argument("--imgsz", type=str, help="network input WIDTHxHEIGHT or SIZE (square); default 640x480")
-    t.add_argument("--batch", type=int, help="global batch size; default 16")
-    t.add_argument("--workers", type=int, help="data loader processes; default 2 (results do not depend on it)")
-    t.add_argument("--seed", type=int, help="default 0")
-    t.add_argument("--threads", type=int, help="torch CPU threads; default all cores")
+    t.add_argument("--epochs", type=positive_int, help="default 60")
+    t.add_argument("--imgsz", type=IMGSZ, help="network input WIDTHxHEIGHT or SIZE (square); default 640x480")
+    t.add_argument("--batch", type=positive_int, help="global batch size; default 16")
+    t.add_argument(
+        "--workers",
+        type=nonnegative_int,
+        help="data loader processes, 0: in this process; default 2 (results do not depend on it)",
+    )
+    t.add_argument("--seed", type=nonnegative_int, help="default 0")
+    t.add_argument("--threads", type=nonnegative_int, help="torch CPU threads, 0: all cores; default all cores")
     t.add_argument("--device", help="cpu, cuda or cuda:N; default CUDA when present")
     t.add_argument("--train-split", default="train")
     t.add_argument("--val-split", default="val")
@@ -94,8 +99,8 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--split", default="test")
     e.add_argument("--json", type=Path, help="write the metrics (COCO stats, per-class AP, confusion) here")
     e.add_argument("--plots", type=Path, default=Path("runs/eval"), help="folder for the confusion PNG (runs/eval)")
-    e.add_argument("--batch", type=int, default=8)
-    e.add_argument("--workers", type=int, default=0)
+    e.add_argument("--batch", type=positive_int, default=8)
+    e.add_argument("--workers", type=nonnegative_int, default=0, help="data loader processes, 0: in this process")
     e.add_argument("--device")
     e.add_argument("--overwrite", action="store_true")
     e.add_argument("--no-progress", action="store_true")
@@ -107,10 +112,10 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--split", default="test")
     r.add_argument("--out", type=Path, help="JSON output; required with --data, else detections are printed")
     r.add_argument("--draw", type=Path, help="folder for copies of the images with boxes drawn")
-    r.add_argument("--conf", type=float, help="score threshold; default 0.001 with --data (for AP), else 0.25")
-    r.add_argument("--iou", type=float, help="NMS IoU threshold; default from the weights (0.6)")
-    r.add_argument("--batch", type=int, default=8)
-    r.add_argument("--workers", type=int, default=0)
+    r.add_argument("--conf", type=fraction, help="score threshold; default 0.001 with --data (for AP), else 0.25")
+    r.add_argument("--iou", type=fraction, help="NMS IoU threshold; default from the weights (0.6)")
+    r.add_argument("--batch", type=positive_int, default=8)
+    r.add_argument("--workers", type=nonnegative_int, default=0, help="data loader processes, 0: in this process")
     r.add_argument("--device")
     r.add_argument("--overwrite", action="store_true")
     r.add_argument("--no-progress", action="store_true")
@@ -118,13 +123,14 @@ def build_parser() -> argparse.ArgumentParser:
     x = sub.add_parser("export", help="ONNX export, checked with onnxruntime")
     x.add_argument("--weights", required=True, type=Path)
     x.add_argument("--out", required=True, type=Path)
-    x.add_argument("--imgsz", type=str, help="input WIDTHxHEIGHT; default the training size")
-    x.add_argument("--opset", type=int, default=17)
+    x.add_argument("--imgsz", type=IMGSZ, help="input WIDTHxHEIGHT; default the training size")
+    x.add_argument("--opset", type=OPSET, default=18)
     x.add_argument("--overwrite", action="store_true")
     return p
 
 
 def cmd_train(a: argparse.Namespace) -> int:
+    from dataset import read_split
     from detector.train import Configs, run_training
 
     explicit: dict[str, dict[str, Any]] = {}
@@ -137,7 +143,7 @@ def cmd_train(a: argparse.Namespace) -> int:
             explicit[section][name] = parse_value(text, getattr(defaults, name))
     flags = {"epochs": a.epochs, "batch": a.batch, "workers": a.workers, "seed": a.seed, "threads": a.threads}
     if a.imgsz is not None:
-        flags["imgsz"] = parse_imgsz(a.imgsz)
+        flags["imgsz"] = a.imgsz
     for name, value in flags.items():
         if value is not None:
             explicit.setdefault("train", {})[name] = value
@@ -145,14 +151,13 @@ def cmd_train(a: argparse.Namespace) -> int:
         raise DetectorError("--resume and --overwrite exclude each other")
     sections = {s: SECTIONS[s](**explicit.get(s, {})) for s in SECTIONS}
     result = run_training(
-        a.data,
+        read_split(a.data, a.train_split),
+        read_split(a.data, a.val_split),
         a.out,
         Configs(**sections),
         explicit,
         resume=a.resume,
         overwrite=a.overwrite,
-        train_split=a.train_split,
-        val_split=a.val_split,
         device=a.device,
         progress=not a.no_progress,
     )
@@ -170,7 +175,8 @@ def cmd_train(a: argparse.Namespace) -> int:
 
 def cmd_eval(a: argparse.Namespace) -> int:
     from common.files import write_text_atomic
-    from detector.data import check_same_categories, load_split
+    from dataset import read_split
+    from detector.data import check_same_categories
     from detector.evaluate import evaluate_split, format_metrics, plot_confusion
     from detector.inference import Detector
 
@@ -179,7 +185,7 @@ def cmd_eval(a: argparse.Namespace) -> int:
         check_writable(a.json, a.overwrite, "--json", file=True)
     check_writable(png, a.overwrite, "confusion plot (--plots)", file=True)
     det = Detector.load(a.weights, a.device)
-    split = load_split(a.data, a.split)
+    split = read_split(a.data, a.split)
     check_same_categories(det.categories, split.categories, f"weights {a.weights}", f"{split.ann_path}")
     metrics, _, cm = evaluate_split(det, split, a.batch, a.workers, not a.no_progress)
     metrics["weights"], metrics["data"], metrics["split"] = str(a.weights), str(a.data), a.split
@@ -197,7 +203,9 @@ def cmd_eval(a: argparse.Namespace) -> int:
 
 def cmd_predict(a: argparse.Namespace) -> int:
     from common.files import write_text_atomic
-    from detector.data import check_same_categories, load_split, read_image
+    from common.images import UnreadableImage, read_rgb
+    from dataset import read_split
+    from detector.data import check_same_categories
     from detector.evaluate import coco_results, predict_records
     from detector.inference import Detector
 
@@ -211,10 +219,10 @@ def cmd_predict(a: argparse.Namespace) -> int:
     if a.iou is not None:
         det.post = dataclasses.replace(det.post, iou=a.iou)
     if a.data:
-        split = load_split(a.data, a.split)
+        split = read_split(a.data, a.split)
         check_same_categories(det.categories, split.categories, f"weights {a.weights}", f"{split.ann_path}")
         conf = det.post.eval_conf if a.conf is None else a.conf
-        dets, unread = predict_records(det, split.records, conf, a.batch, a.workers, not a.no_progress)
+        dets, unread = predict_records(det, split.images, conf, a.batch, a.workers, not a.no_progress)
         results = coco_results(dets, split.category_ids)
         write_text_atomic(a.out, json.dumps(results) + "\n")
         n_skip = len(unread) + len(split.missing)
@@ -232,8 +240,9 @@ def cmd_predict(a: argparse.Namespace) -> int:
     out: list[dict[str, Any]] = []
     skipped = 0
     for path in a.images:
-        image = read_image(path)
-        if image is None:
+        try:
+            image = read_rgb(path)
+        except UnreadableImage:
             log.warning("skipped %s: missing, unreadable or not an image", path)
             skipped += 1
             continue
@@ -294,7 +303,7 @@ def cmd_export(a: argparse.Namespace) -> int:
     from detector.export import export_onnx
 
     check_writable(a.out, a.overwrite, "--out", file=True)
-    imgsz = parse_imgsz(a.imgsz) if a.imgsz else None
+    imgsz = a.imgsz
     report = export_onnx(a.weights, a.out, imgsz, a.opset)
     log.info(
         "wrote %s (%d bytes, input Bx3x%dx%d); onnxruntime vs PyTorch max abs diff: boxes %.2e (%.2e px), scores %.2e",
@@ -309,18 +318,13 @@ def cmd_export(a: argparse.Namespace) -> int:
     return 0
 
 
-def main(argv: list[str] | None = None) -> int:
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the CLI; returns the exit status (see common.cli: 2 bad input, 1 a bug, 130 interrupted)."""
     setup_logging()
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
     commands = {"train": cmd_train, "eval": cmd_eval, "predict": cmd_predict, "export": cmd_export}
-    try:
-        return commands[args.command](args)
-    except (DetectorError, OutputExistsError, IsADirectoryError, NotADirectoryError, PermissionError) as exc:
-        print(f"python -m detector {args.command}: error: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print(f"python -m detector {args.command}: interrupted", file=sys.stderr)
-        return 130
+    return run(f"{parser.prog} {args.command}", commands[args.command], args)
 
 
 if __name__ == "__main__":

@@ -25,8 +25,8 @@ from typing import Any
 import torch
 
 from common.files import atomic_write
+from dataset import Category
 from detector.config import DetectorError, ModelConfig, PostprocessConfig, config_from_dict
-from detector.data import Category
 from detector.model import YoloNet
 
 FORMAT = "tidybot-detector/1"

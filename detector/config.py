@@ -14,12 +14,13 @@ batch 16, about 60 epochs.
 from __future__ import annotations
 
 import dataclasses
-import re
 from dataclasses import dataclass, fields
 from typing import Any
 
+from common.errors import InputError
 
-class DetectorError(ValueError):
+
+class DetectorError(InputError):
     """Bad input (files, arguments, weights): the CLI prints it as one line and exits with status 2."""
 
 
@@ -169,12 +170,3 @@ def config_from_dict(cls: type, data: dict[str, Any]) -> Any:
         raise DetectorError(f"{cls.__name__}: unknown fields {sorted(unknown)} (weights from another version?)")
     kwargs = {k: tuple(v) if isinstance(v, list) else v for k, v in data.items()}
     return cls(**kwargs)
-
-
-def parse_imgsz(text: str) -> tuple[int, int]:
-    """``"640"`` -> (640, 640); ``"640x480"`` or ``"640,480"`` -> (640, 480) as (width, height)."""
-    match = re.fullmatch(r"\s*(\d+)\s*(?:[x,]\s*(\d+)\s*)?", text)
-    if not match or int(match.group(1)) == 0 or (match.group(2) is not None and int(match.group(2)) == 0):
-        raise DetectorError(f"--imgsz: expected WIDTH or WIDTHxHEIGHT in pixels, got {text!r}")
-    w = int(match.group(1))
-    return w, int(match.group(2)) if match.group(2) is not None else w

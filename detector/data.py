@@ -1,31 +1,20 @@
-"""Reading the COCO data set of datagen (issue 2's output contract) and turning it into batches.
+"""The data set as the detector sees it: training boxes per image, and batches.
 
-Contract read here::
+The split comes from :func:`dataset.read_split` (the one reader of the
+contract; the detector never parses it).  Depth and poses are not used.  Class
+index ``k`` (0 .. C-1) is the k-th category in increasing id order.
 
-    DIR/images/<split>/<image_id:06d>.png     RGB (greyscale, RGBA and 16-bit files are converted)
-    DIR/annotations/<split>.json              COCO: images[] (id, file_name relative to DIR, width,
-                                              height), annotations[] (image_id, category_id, bbox
-                                              [x, y, w, h] px, iscrowd), categories[] (id, name)
-
-Depth and poses are not used.  Category ids come from the file: class index
-``k`` (0 .. C-1) is the k-th category in increasing id order.
-
-Bad input.  Structural faults of the annotation file (missing keys, an
-annotation pointing at an unlisted image or category, duplicate ids) raise
-``DetectorError`` before any work starts.  Image files that are missing are
-left out with a warning and counted; files that cannot be decoded or whose size
-differs from the annotation's are skipped when read, with a warning, and
-counted by the caller (training goes on).  Crowd annotations and boxes
-smaller than 1 px are ignored for training (COCO evaluation handles them
-itself).  Images without objects are kept: they teach the background.
+Bad input.  Files that cannot be decoded or whose size differs from the
+annotation's are skipped when read, with a warning, and counted by the caller
+(training goes on).  Crowd annotations and boxes smaller than 1 px are ignored
+for training (COCO evaluation handles them itself).  Images without objects are
+kept: they teach the background.
 """
 
 from __future__ import annotations
 
-import json
 import logging
-from dataclasses import dataclass, field
-from pathlib import Path
+from collections.abc import Sequence
 from typing import Any
 
 import cv2
@@ -34,154 +23,42 @@ import torch
 from numpy.typing import NDArray
 from torch import Tensor
 
+from common.images import UnreadableImage, read_rgb
+from dataset import Annotation, Category, ImageRecord, Split
 from detector import augment
 from detector.config import AugmentConfig, DetectorError
 
 log = logging.getLogger("detector")
 
 
-@dataclass(frozen=True)
-class Category:
-    id: int
-    name: str
+def box_targets(image: ImageRecord, categories: Sequence[Category]) -> tuple[NDArray[np.float32], NDArray[np.int64]]:
+    """The image's training boxes (n, 4) xyxy source pixels, clipped to the image, and class indices (n,).
+
+    Class index ``k`` is the k-th of ``categories`` (sorted by id); crowd boxes and
+    boxes under 1 px after clipping are left out (:func:`ignored_boxes` counts them).
+    """
+    index = {c.id: k for k, c in enumerate(categories)}
+    boxes, labels = [], []
+    for a in image.annotations:
+        box = _clipped(a, image)
+        if box is not None:
+            boxes.append(box)
+            labels.append(index[a.category_id])
+    return np.asarray(boxes, dtype=np.float32).reshape(-1, 4), np.asarray(labels, dtype=np.int64)
 
 
-@dataclass(frozen=True)
-class ImageRecord:
-    """One image of a split and its objects."""
-
-    image_id: int
-    path: Path
-    width: int
-    height: int
-    boxes: NDArray[np.float32] = field(repr=False)  # (n, 4) xyxy, source pixels
-    labels: NDArray[np.int64] = field(repr=False)  # (n,) class index 0 .. C-1
+def ignored_boxes(split: Split) -> int:
+    """How many of the split's annotations :func:`box_targets` leaves out (crowd or degenerate)."""
+    return sum(_clipped(a, im) is None for im in split.images for a in im.annotations)
 
 
-@dataclass
-class Split:
-    """A split's categories and usable images, and what was left out."""
-
-    name: str
-    ann_path: Path
-    categories: tuple[Category, ...]
-    records: list[ImageRecord]
-    missing: list[str] = field(default_factory=list)  # image files that do not exist
-    ignored_boxes: int = 0  # crowd or degenerate boxes not used for training
-
-    @property
-    def category_ids(self) -> list[int]:
-        return [c.id for c in self.categories]
-
-
-def split_path(root: Path, split: str) -> Path:
-    return root / "annotations" / f"{split}.json"
-
-
-def load_split(root: str | Path, split: str) -> Split:
-    """Read and check ``root/annotations/<split>.json``; raises ``DetectorError`` naming the fault."""
-    root = Path(root)
-    if not root.is_dir():
-        raise DetectorError(f"data folder {root} does not exist (expected the output of python -m datagen)")
-    path = split_path(root, split)
-    if not path.is_file():
-        have = sorted(p.stem for p in (root / "annotations").glob("*.json"))
-        raise DetectorError(f"no split {split!r} in {root}: {path} does not exist (splits found: {have or 'none'})")
-    try:
-        coco = json.loads(path.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise DetectorError(f"{path}: not a readable JSON file ({exc})") from None
-    return parse_coco(coco, root, split, path)
-
-
-def _require(obj: Any, keys: tuple[str, ...], what: str, path: Path) -> None:
-    if not isinstance(obj, dict) or any(k not in obj for k in keys):
-        got = sorted(obj) if isinstance(obj, dict) else type(obj).__name__
-        raise DetectorError(f"{path}: {what} must have keys {list(keys)}, got {got}")
-
-
-def parse_categories(coco: dict[str, Any], path: Path) -> tuple[Category, ...]:
-    """Categories sorted by id; class index k is the k-th."""
-    cats = coco.get("categories")
-    if not isinstance(cats, list) or not cats:
-        raise DetectorError(f"{path}: expected a non-empty 'categories' list")
-    for c in cats:
-        _require(c, ("id", "name"), "each category", path)
-    out = tuple(sorted((Category(int(c["id"]), str(c["name"])) for c in cats), key=lambda c: c.id))
-    if len({c.id for c in out}) != len(out):
-        raise DetectorError(f"{path}: duplicate category ids {[c.id for c in out]}")
-    return out
-
-
-def parse_coco(coco: Any, root: Path, split: str, path: Path) -> Split:
-    """Check a loaded COCO dict and build the split's records (files are only checked for existence)."""
-    _require(coco, ("images", "annotations", "categories"), "the annotation file", path)
-    categories = parse_categories(coco, path)
-    cat_index = {c.id: k for k, c in enumerate(categories)}
-    images: dict[int, dict[str, Any]] = {}
-    for im in coco["images"]:
-        _require(im, ("id", "file_name", "width", "height"), "each image", path)
-        if int(im["id"]) in images:
-            raise DetectorError(f"{path}: image id {im['id']} is listed twice")
-        if int(im["width"]) <= 0 or int(im["height"]) <= 0:
-            raise DetectorError(f"{path}: image {im['id']} has size {im['width']}x{im['height']}")
-        images[int(im["id"])] = im
-    per_image: dict[int, tuple[list[list[float]], list[int]]] = {i: ([], []) for i in images}
-    ignored = 0
-    seen_ann: set[int] = set()
-    for ann in coco["annotations"]:
-        _require(ann, ("id", "image_id", "category_id", "bbox"), "each annotation", path)
-        if int(ann["id"]) in seen_ann:
-            raise DetectorError(f"{path}: annotation id {ann['id']} is listed twice")
-        seen_ann.add(int(ann["id"]))
-        if int(ann["image_id"]) not in images:
-            raise DetectorError(
-                f"{path}: annotation {ann['id']} refers to image {ann['image_id']}, which the file does not list"
-                " (annotations and images do not match)"
-            )
-        if int(ann["category_id"]) not in cat_index:
-            raise DetectorError(
-                f"{path}: annotation {ann['id']} has category_id {ann['category_id']}, "
-                f"expected one of {sorted(cat_index)}"
-            )
-        bbox = ann["bbox"]
-        if not (isinstance(bbox, list) and len(bbox) == 4 and all(isinstance(v, int | float) for v in bbox)):
-            raise DetectorError(f"{path}: annotation {ann['id']}: bbox must be [x, y, w, h], got {bbox!r}")
-        im = images[int(ann["image_id"])]
-        x, y, w, h = (float(v) for v in bbox)
-        x1, y1 = max(x, 0.0), max(y, 0.0)
-        x2, y2 = min(x + w, float(im["width"])), min(y + h, float(im["height"]))
-        if ann.get("iscrowd", 0) or x2 - x1 < 1.0 or y2 - y1 < 1.0:
-            ignored += 1
-            continue
-        boxes, labels = per_image[int(ann["image_id"])]
-        boxes.append([x1, y1, x2, y2])
-        labels.append(cat_index[int(ann["category_id"])])
-    records, missing = [], []
-    for image_id, im in sorted(images.items()):
-        file = Path(im["file_name"])
-        file = file if file.is_absolute() else root / file
-        if not file.is_file():
-            missing.append(str(file))
-            continue
-        boxes, labels = per_image[image_id]
-        records.append(
-            ImageRecord(
-                image_id,
-                file,
-                int(im["width"]),
-                int(im["height"]),
-                np.asarray(boxes, dtype=np.float32).reshape(-1, 4),
-                np.asarray(labels, dtype=np.int64),
-            )
-        )
-    if missing:
-        log.warning(
-            "%s: %d of %d image files are missing, left out (first: %s)", path, len(missing), len(images), missing[0]
-        )
-    if images and not records:
-        raise DetectorError(f"{path}: none of the {len(images)} image files exist (first expected: {missing[0]})")
-    return Split(split, path, categories, records, missing, ignored)
+def _clipped(a: Annotation, image: ImageRecord) -> list[float] | None:
+    x, y, w, h = (float(v) for v in a.bbox)
+    x1, y1 = max(x, 0.0), max(y, 0.0)
+    x2, y2 = min(x + w, float(image.width)), min(y + h, float(image.height))
+    if a.iscrowd or x2 - x1 < 1.0 or y2 - y1 < 1.0:
+        return None
+    return [x1, y1, x2, y2]
 
 
 def check_same_categories(a: tuple[Category, ...], b: tuple[Category, ...], what_a: str, what_b: str) -> None:
@@ -192,21 +69,6 @@ def check_same_categories(a: tuple[Category, ...], b: tuple[Category, ...], what
             f"category mismatch: {what_a} has [{fmt(f'{c.id}:{c.name}' for c in a)}], "
             f"{what_b} has [{fmt(f'{c.id}:{c.name}' for c in b)}]"
         )
-
-
-def read_image(path: Path) -> NDArray[np.uint8] | None:
-    """RGB uint8 (H, W, 3) from an image file, or None if it cannot be read or decoded."""
-    try:
-        data = np.fromfile(path, dtype=np.uint8)
-    except OSError:
-        return None
-    if data.size == 0:
-        return None
-    # IMREAD_COLOR: greyscale becomes 3 channels, alpha is dropped, 16-bit is scaled to 8-bit
-    bgr = cv2.imdecode(data, cv2.IMREAD_COLOR)
-    if bgr is None:
-        return None
-    return np.asarray(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), dtype=np.uint8)
 
 
 def check_image(image: Any) -> NDArray[np.uint8]:
@@ -232,8 +94,9 @@ def check_image(image: Any) -> NDArray[np.uint8]:
 
 def load_record_image(rec: ImageRecord) -> tuple[NDArray[np.uint8] | None, str]:
     """The record's image, or None and why it is unusable ("unreadable" or "size ...")."""
-    img = read_image(rec.path)
-    if img is None:
+    try:
+        img = read_rgb(rec.path)
+    except UnreadableImage:
         return None, "unreadable or corrupt"
     if img.shape[:2] != (rec.height, rec.width):
         return None, f"size {img.shape[1]}x{img.shape[0]} differs from the annotation's {rec.width}x{rec.height}"
@@ -255,7 +118,8 @@ class TrainDataset(torch.utils.data.Dataset):
 
     def __init__(self, split: Split, imgsz: tuple[int, int], config: AugmentConfig, seed: int) -> None:
         single_threaded_opencv()
-        self.records = split.records
+        self.records = split.images
+        self.targets = [box_targets(im, split.categories) for im in split.images]
         self.imgsz = imgsz
         self.config = config
         self.seed = seed
@@ -270,12 +134,12 @@ class TrainDataset(torch.utils.data.Dataset):
         return len(self.records)
 
     def _fitted(self, index: int) -> tuple[NDArray[np.uint8] | None, NDArray[np.float32], NDArray[np.int64], str]:
-        rec = self.records[index]
-        img, why = load_record_image(rec)
+        img, why = load_record_image(self.records[index])
+        boxes, labels = self.targets[index]
         if img is None:
-            return None, rec.boxes, rec.labels, why
+            return None, boxes, labels, why
         img, r = augment.resize_keep_aspect(img, self.imgsz)
-        return img, rec.boxes * np.float32(r), rec.labels, ""
+        return img, boxes * np.float32(r), labels, ""
 
     def __getitem__(self, index: int) -> dict[str, Any]:
         cfg, (w, h) = self.config, self.imgsz
@@ -324,7 +188,7 @@ class EvalDataset(torch.utils.data.Dataset):
     ``image_id``, ``file``, ``scale`` r, ``pad`` (pad_x, pad_y), ``size`` (width, height) of the source.
     """
 
-    def __init__(self, records: list[ImageRecord], imgsz: tuple[int, int]) -> None:
+    def __init__(self, records: Sequence[ImageRecord], imgsz: tuple[int, int]) -> None:
         single_threaded_opencv()
         self.records = records
         self.imgsz = imgsz

@@ -17,6 +17,7 @@ import contextlib
 import copy
 import io
 import logging
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -28,9 +29,10 @@ from pycocotools.cocoeval import COCOeval
 from torchvision.ops import box_convert, box_iou
 from tqdm import tqdm
 
+from dataset import ImageRecord, Split
 from detector.boxes import boxes_to_source
 from detector.config import DetectorError
-from detector.data import EvalDataset, ImageRecord, Split, collate
+from detector.data import EvalDataset, box_targets, collate
 from detector.inference import Detector
 
 log = logging.getLogger("detector")
@@ -54,7 +56,7 @@ STAT_NAMES = (
 
 def predict_records(
     detector: Detector,
-    records: list[ImageRecord],
+    records: Sequence[ImageRecord],
     conf: float,
     batch: int = 8,
     workers: int = 0,
@@ -217,19 +219,19 @@ def evaluate_split(
     Images that cannot be read are left out of the evaluation and counted in
     ``metrics["skipped_images"]`` (with the files missing from the start).
     """
-    if not split.records:
+    if not split.images:
         raise DetectorError(f"{split.ann_path}: no images to evaluate")
     dets, skipped = predict_records(
-        detector, split.records, detector.post.eval_conf, batch, workers, progress, f"eval {split.name}"
+        detector, split.images, detector.post.eval_conf, batch, workers, progress, f"eval {split.name}"
     )
     if not dets:
-        raise DetectorError(f"{split.ann_path}: none of the {len(split.records)} images could be read")
+        raise DetectorError(f"{split.ann_path}: none of the {len(split.images)} images could be read")
     results = coco_results(dets, split.category_ids)
     metrics = coco_metrics(load_coco(split.ann_path), results, list(dets))
-    by_id = {r.image_id: r for r in split.records}
+    by_id = {r.image_id: r for r in split.images}
     ids = sorted(dets)
     cm = confusion_matrix(
-        [(by_id[i].boxes, by_id[i].labels) for i in ids],
+        [box_targets(by_id[i], split.categories) for i in ids],
         [dets[i] for i in ids],
         len(split.categories),
         detector.post.conf,

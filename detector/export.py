@@ -1,7 +1,9 @@
 """ONNX export of the decoded network, checked against PyTorch with onnxruntime.
 
 The exported graph is :class:`detector.model.DecodedNet` at a fixed input size
-(the checkpoint's training size unless asked otherwise), batch dynamic:
+(the checkpoint's training size unless asked otherwise), batch dynamic, written by
+PyTorch's ``torch.export``-based exporter (``dynamo=True``; it needs ``onnxscript``;
+opset 18 is its own, an older one is a version conversion):
 
     input   images  float32 (B, 3, H, W), RGB in [0, 1], letterboxed (grey 114 borders)
     output  boxes   float32 (B, N, 4) xyxy in units of the input size: (x1 / W, y1 / H, x2 / W, y2 / H)
@@ -20,9 +22,7 @@ uniform noise.
 
 from __future__ import annotations
 
-import io
 import json
-import warnings
 from pathlib import Path
 from typing import Any
 
@@ -58,7 +58,7 @@ def parity_inputs(imgsz: tuple[int, int], seed: int = 0) -> np.ndarray:
 
 
 def export_onnx(
-    weights: str | Path, out: str | Path, imgsz: tuple[int, int] | None = None, opset: int = 17, atol: float = 1e-4
+    weights: str | Path, out: str | Path, imgsz: tuple[int, int] | None = None, opset: int = 18, atol: float = 1e-4
 ) -> dict[str, Any]:
     """Export ``weights`` to ``out`` (atomic); returns the parity report (max abs differences, sizes)."""
     ckpt = load_checkpoint(weights)
@@ -67,20 +67,20 @@ def export_onnx(
     check_input_size(w, h)
     graph = DecodedNet(net, h, w, normalized=True).eval()
     x = torch.from_numpy(parity_inputs((w, h)))
-    buf = io.BytesIO()
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # the TorchScript exporter announces its deprecation
-        torch.onnx.export(
-            graph,
-            (x[:1],),
-            buf,  # type: ignore[arg-type]
-            dynamo=False,
-            opset_version=opset,
-            input_names=["images"],
-            output_names=["boxes", "scores"],
-            dynamic_axes={"images": {0: "batch"}, "boxes": {0: "batch"}, "scores": {0: "batch"}},
-        )
-    model = onnx.load_from_string(buf.getvalue())
+    # the example batch is 2, not 1: torch.export specialises a dimension whose example size is 1
+    program = torch.onnx.export(
+        graph,
+        (x,),
+        dynamo=True,
+        opset_version=opset,
+        input_names=["images"],
+        output_names=["boxes", "scores"],
+        dynamic_shapes=({0: torch.export.Dim("batch", min=1)},),
+        verbose=False,
+    )
+    if program is None:  # only the TorchScript exporter (dynamo=False) returns None
+        raise RuntimeError("torch.onnx.export(dynamo=True) returned no ONNXProgram")
+    model = program.model_proto
     meta = {
         "format": ckpt["format"],
         "categories": json.dumps([{"id": c.id, "name": c.name} for c in categories_of(ckpt)]),

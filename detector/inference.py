@@ -1,6 +1,6 @@
 """Inference: post-processing (score threshold + NMS) and the ``Detector`` API for later stages.
 
-    >>> det = Detector.load("assets/detector/best.pt")          # once (or an exported model.onnx)
+    >>> det = Detector.load()          # once: the shipped weights (or a best.pt / exported model.onnx path)
     >>> for bbox_xyxy, score, category_id in det.detect(image_rgb):
     ...     ...
 
@@ -12,6 +12,7 @@ back.  Greyscale, RGBA, uint16 and float [0, 1] images are converted to RGB uint
 
 from __future__ import annotations
 
+import importlib.resources
 import json
 from pathlib import Path
 from typing import Any
@@ -22,15 +23,16 @@ from numpy.typing import NDArray
 from torch import Tensor
 from torchvision.ops import batched_nms
 
+from dataset import Category
 from detector import augment
 from detector.boxes import boxes_to_source
 from detector.checkpoint import FORMAT, categories_of, load_checkpoint, net_from_checkpoint, post_of
 from detector.config import DetectorError, PostprocessConfig, config_from_dict
-from detector.data import Category, check_image
+from detector.data import check_image
 from detector.model import YoloNet, fuse_batchnorm
 
-DEFAULT_WEIGHTS = Path(__file__).resolve().parents[1] / "assets" / "detector" / "best.pt"
-"""Where the shipped weights live."""
+DEFAULT_WEIGHTS = Path(str(importlib.resources.files("detector") / "weights" / "best.pt"))
+"""Where the shipped weights live: package data of ``detector`` (``detector/weights/``), wherever it is installed."""
 
 Detection = tuple[NDArray[np.float32], float, int]
 

@@ -42,6 +42,7 @@ from torch import nn
 from tqdm import tqdm
 
 from common.files import write_bytes_atomic, write_text_atomic
+from dataset import Split
 from detector.checkpoint import (
     atomic_torch_save,
     load_checkpoint,
@@ -57,7 +58,7 @@ from detector.config import (
     TrainConfig,
     config_from_dict,
 )
-from detector.data import TrainDataset, check_same_categories, collate, load_split, targets_to
+from detector.data import TrainDataset, check_same_categories, collate, targets_to
 from detector.evaluate import evaluate_split
 from detector.inference import Detector
 from detector.loss import DetectionLoss
@@ -330,37 +331,33 @@ class StopFlag:
 
 
 def run_training(
-    data: str | Path,
+    train: Split,
+    val: Split,
     out: str | Path,
     configs: Configs | None = None,
     explicit: dict[str, dict[str, Any]] | None = None,
     resume: bool = False,
     overwrite: bool = False,
-    train_split: str = "train",
-    val_split: str = "val",
     device: str | None = None,
     progress: bool = True,
 ) -> dict[str, Any]:
-    """Train (or resume) a run in ``out`` on the data set in ``data``; returns the best validation metrics.
+    """Train (or resume) a run in ``out`` on the ``train`` split, validating on ``val``; returns the best metrics.
 
     ``configs`` are used for a new run; with ``resume`` the run's saved configs
     are used and ``explicit`` (the settings the user typed) may only change
-    what does not alter the result (``RESUME_FREE``).
+    what does not alter the result (``RESUME_FREE``).  A resumed run must be
+    given the splits it was started on.
     """
-    data, out = Path(data).resolve(), Path(out)
+    out = Path(out)
     dd, dev = init_distributed(device)
     check_run_folder(out, resume, overwrite)
-    state: dict[str, Any] | None = None
+    ckpt: dict[str, Any] = {}
     if resume:
         ckpt = load_checkpoint(out / "last.pt")
         if "state" not in ckpt:
             raise DetectorError(f"{out / 'last.pt'} holds no training state (is it an exported best.pt?)")
-        state = ckpt["state"]
         cfgs = resume_configs(Configs.from_dict(ckpt["run"]["configs"]), explicit or {}, out)
-        saved_data = Path(ckpt["run"]["data"])
-        if saved_data != data:
-            raise DetectorError(f"--resume: the run was trained on {saved_data}, not {data}")
-        train_split, val_split = ckpt["run"]["train_split"], ckpt["run"]["val_split"]
+        check_same_run(ckpt["run"], train, val)
     else:
         cfgs = configs or Configs()
     tc = cfgs.train
@@ -369,80 +366,53 @@ def run_training(
         raise DetectorError(f"--epochs and --batch must be >= 1, got {tc.epochs}, {tc.batch}")
     if tc.batch % dd.world:
         raise DetectorError(f"--batch {tc.batch} must be divisible by the {dd.world} torchrun processes")
+    check_splits(train, val, tc.batch)
+    run = Run(cfgs, train, val, out, dd, dev, run_info(cfgs, train, val, dd, dev, ckpt), progress)
     threads_before = torch.get_num_threads()
     if tc.threads > 0:
         torch.set_num_threads(tc.threads)
     try:
-        return _train(
-            data, out, cfgs, state, ckpt if state is not None else {}, dd, dev, train_split, val_split, progress
-        )
+        return _train(run, ckpt.get("state"))
     finally:
         torch.set_num_threads(threads_before)
 
 
-def _train(
-    data: Path,
-    out: Path,
-    cfgs: Configs,
-    state: dict[str, Any] | None,
-    ckpt: dict[str, Any],
-    dd: Dist,
-    dev: torch.device,
-    train_split: str,
-    val_split: str,
-    progress: bool,
+def check_same_run(saved: dict[str, Any], train: Split, val: Split) -> None:
+    """Refuse to resume a run on other data than it started on."""
+    was = (Path(saved["data"]), saved["train_split"], saved["val_split"])
+    now = (train.root.resolve(), train.name, val.name)
+    if was != now or val.root.resolve() != now[0]:
+        raise DetectorError(
+            f"--resume: the run was trained on {was[0]} (splits {was[1]}, {was[2]}), "
+            f"not on {now[0]} (splits {now[1]}, {now[2]})"
+        )
+    if saved.get("train_ann_sha256") not in (None, file_sha256(train.ann_path)):
+        raise DetectorError(f"--resume: {train.ann_path} changed since the run started")
+
+
+def check_splits(train: Split, val: Split, batch: int) -> None:
+    """Refuse splits that cannot be trained or validated on."""
+    if not val.images:
+        raise DetectorError(f"split {val.name} lists no images: nothing to validate on (--val-split)")
+    check_same_categories(train.categories, val.categories, f"split {train.name}", f"split {val.name}")
+    if len(train.images) // batch < 1:
+        raise DetectorError(f"split {train.name} has {len(train.images)} usable images, fewer than --batch {batch}")
+
+
+def run_info(
+    cfgs: Configs, train: Split, val: Split, dd: Dist, dev: torch.device, ckpt: dict[str, Any]
 ) -> dict[str, Any]:
-    """The body of :func:`run_training` once arguments and run folder are checked."""
-    tc = cfgs.train
-
-    train_data = load_split(data, train_split)
-    val_data = load_split(data, val_split)
-    if not val_data.records:
-        raise DetectorError(f"split {val_split} lists no images: nothing to validate on (--val-split)")
-    check_same_categories(train_data.categories, val_data.categories, f"split {train_split}", f"split {val_split}")
-    categories = train_data.categories
-    n_train = len(train_data.records)
-    ipe = n_train // tc.batch
-    if ipe < 1:
-        raise DetectorError(f"split {train_split} has {n_train} usable images, fewer than --batch {tc.batch}")
-    ann_hash = file_sha256(train_data.ann_path)
-    if state is not None and ckpt["run"].get("train_ann_sha256") not in (None, ann_hash):
-        raise DetectorError(f"--resume: {train_data.ann_path} changed since the run started")
-
-    torch.manual_seed(tc.seed)
-    torch.use_deterministic_algorithms(True, warn_only=True)
-    torch.backends.cudnn.benchmark = False
-    net = YoloNet(cfgs.model, len(categories)).to(dev).to(memory_format=torch.channels_last)
-    ema = ModelEma(net, tc.ema_decay, tc.ema_tau)
-    opt = torch.optim.AdamW(param_groups(net, tc.weight_decay), lr=tc.lr, betas=(0.937, 0.999))
-    loss_fn = DetectionLoss(cfgs.loss, len(categories), cfgs.model.reg_max)
-    points, stride = net.anchors(tc.imgsz[1], tc.imgsz[0], dev)
-    total = tc.epochs * ipe
-    warmup = warmup_iters(tc, ipe)
-    start_epoch, start_iter, history, best_ap = 0, 0, [], -1.0
-    epoch_sums: dict[str, float] = {}
-    if state is not None:
-        net.load_state_dict(state["model"])
-        ema.module.load_state_dict(state["ema"])
-        ema.updates = int(state["ema_updates"])
-        opt.load_state_dict(state["optimizer"])
-        start_epoch, start_iter = int(state["epoch"]), int(state["iter"])
-        history, best_ap = list(state["history"]), float(state["best_ap"])
-        epoch_sums = dict(state["epoch_sums"])
-    model: nn.Module = net
-    if dd.world > 1:
-        model = nn.parallel.DistributedDataParallel(net, device_ids=[dev.index] if dev.type == "cuda" else None)
-
-    run_info = {
+    """The run's provenance (args.json, and inside every checkpoint)."""
+    return {
         "configs": cfgs.as_dict(),
-        "data": str(data),
-        "train_split": train_split,
-        "val_split": val_split,
-        "train_ann_sha256": ann_hash,
-        "categories": [{"id": c.id, "name": c.name} for c in categories],
-        "train_images": n_train,
-        "params": count_parameters(net),
-        "commands": [*(ckpt["run"].get("commands", []) if state is not None else []), sys.argv],
+        "data": str(train.root.resolve()),
+        "train_split": train.name,
+        "val_split": val.name,
+        "train_ann_sha256": file_sha256(train.ann_path),
+        "categories": [{"id": c.id, "name": c.name} for c in train.categories],
+        "train_images": len(train.images),
+        "params": count_parameters(YoloNet(cfgs.model, len(train.categories))),
+        "commands": [*ckpt.get("run", {}).get("commands", []), sys.argv],
         "world_size": dd.world,
         "device": str(dev),
         "versions": {
@@ -450,201 +420,334 @@ def _train(
             "torch": str(torch.__version__),
             "numpy": str(np.__version__),
         },
-        "dataset_json": _dataset_summary(data),
+        "dataset_json": train.meta if len(json.dumps(train.meta)) <= 200_000 else None,
     }
+
+
+@dataclass(frozen=True)
+class Run:
+    """What a training call works with, checked: configs, splits, folder, processes, provenance."""
+
+    cfgs: Configs
+    train: Split
+    val: Split
+    out: Path
+    dd: Dist
+    dev: torch.device
+    info: dict[str, Any]
+    progress: bool
+
+    @property
+    def iters_per_epoch(self) -> int:
+        return len(self.train.images) // self.cfgs.train.batch
+
+
+@dataclass
+class State:
+    """The training state: networks, optimiser, position, history (``last.pt`` holds it all)."""
+
+    net: YoloNet
+    ema: ModelEma
+    opt: torch.optim.Optimizer
+    epoch: int = 0
+    iter: int = 0
+    history: list[dict[str, Any]] = field(default_factory=list)
+    best_ap: float = -1.0
+    epoch_sums: dict[str, float] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "model": self.net.state_dict(),
+            "ema": self.ema.module.state_dict(),
+            "ema_updates": self.ema.updates,
+            "optimizer": self.opt.state_dict(),
+            "epoch": self.epoch,
+            "iter": self.iter,
+            "history": self.history,
+            "best_ap": self.best_ap,
+            "epoch_sums": self.epoch_sums,
+        }
+
+    def load(self, state: dict[str, Any]) -> None:
+        self.net.load_state_dict(state["model"])
+        self.ema.module.load_state_dict(state["ema"])
+        self.ema.updates = int(state["ema_updates"])
+        self.opt.load_state_dict(state["optimizer"])
+        self.epoch, self.iter = int(state["epoch"]), int(state["iter"])
+        self.history, self.best_ap = list(state["history"]), float(state["best_ap"])
+        self.epoch_sums = dict(state["epoch_sums"])
+
+
+def new_state(run: Run, saved: dict[str, Any] | None) -> State:
+    """The seeded initial networks and optimiser, or those of ``saved`` (a resumed run)."""
+    tc = run.cfgs.train
+    torch.manual_seed(tc.seed)
+    torch.use_deterministic_algorithms(True, warn_only=True)
+    torch.backends.cudnn.benchmark = False
+    net = YoloNet(run.cfgs.model, len(run.train.categories)).to(run.dev).to(memory_format=torch.channels_last)
+    ema = ModelEma(net, tc.ema_decay, tc.ema_tau)
+    opt = torch.optim.AdamW(param_groups(net, tc.weight_decay), lr=tc.lr, betas=(0.937, 0.999))
+    st = State(net, ema, opt)
+    if saved is not None:
+        st.load(saved)
+    return st
+
+
+@dataclass
+class Loop:
+    """What the iterations share: the data, the loss, the schedule, and the stop conditions."""
+
+    model: nn.Module  # the network, or its DistributedDataParallel wrapper
+    dataset: TrainDataset
+    loss_fn: DetectionLoss
+    points: torch.Tensor
+    stride: torch.Tensor
+    total: int  # iterations of the whole run
+    warmup: int
+    stop: StopFlag
+    iters_this_call: int = 0
+    warned: set[str] = field(default_factory=set)
+
+
+def new_loop(run: Run, st: State) -> Loop:
+    tc, n_classes = run.cfgs.train, len(run.train.categories)
+    model: nn.Module = st.net
+    if run.dd.world > 1:
+        ids = [run.dev.index] if run.dev.type == "cuda" else None
+        model = nn.parallel.DistributedDataParallel(st.net, device_ids=ids)
+    points, stride = st.net.anchors(tc.imgsz[1], tc.imgsz[0], run.dev)
+    return Loop(
+        model,
+        TrainDataset(run.train, tc.imgsz, run.cfgs.augment, tc.seed),
+        DetectionLoss(run.cfgs.loss, n_classes, run.cfgs.model.reg_max),
+        points,
+        stride,
+        tc.epochs * run.iters_per_epoch,
+        warmup_iters(tc, run.iters_per_epoch),
+        StopFlag(),
+    )
+
+
+def _train(run: Run, saved: dict[str, Any] | None) -> dict[str, Any]:
+    """The epochs of :func:`run_training` once arguments, splits and run folder are checked."""
+    tc, dd = run.cfgs.train, run.dd
+    st = new_state(run, saved)
+    loop = new_loop(run, st)
     if dd.main:
-        out.mkdir(parents=True, exist_ok=True)
-        write_text_atomic(out / "args.json", json.dumps(run_info, indent=2) + "\n")
+        run.out.mkdir(parents=True, exist_ok=True)
+        write_text_atomic(run.out / "args.json", json.dumps(run.info, indent=2) + "\n")
         log.info(
             "training %s params on %d images (%s), %d classes, %d epochs x %d iterations, batch %d, %s",
-            f"{count_parameters(net):,}",
-            n_train,
-            train_split,
-            len(categories),
+            f"{count_parameters(st.net):,}",
+            len(run.train.images),
+            run.train.name,
+            len(run.train.categories),
             tc.epochs,
-            ipe,
+            run.iters_per_epoch,
             tc.batch,
-            dev,
+            run.dev,
         )
-
-    dataset = TrainDataset(train_data, tc.imgsz, cfgs.augment, tc.seed)
-    stop = StopFlag()
     if dd.world == 1:
-        stop.install()
-    local = tc.batch // dd.world
-    iters_this_call = 0
-    warned: set[str] = set()
-    last_path = out / "last.pt"
-
-    def save_last(epoch: int, it: int, inference: YoloNet | None = None) -> None:
-        """last.pt: the training state, and as inference weights the calibrated EMA when there is one."""
-        if not dd.main:
-            return
-        weights = (inference or ema.module).state_dict()
-        ckpt_out = make_checkpoint(net, weights, categories, tc.imgsz, cfgs.post, {}, run_info)
-        ckpt_out["state"] = {
-            "model": net.state_dict(),
-            "ema": ema.module.state_dict(),
-            "ema_updates": ema.updates,
-            "optimizer": opt.state_dict(),
-            "epoch": epoch,
-            "iter": it,
-            "history": history,
-            "best_ap": best_ap,
-            "epoch_sums": epoch_sums,
-        }
-        atomic_torch_save(last_path, ckpt_out)
-
+        loop.stop.install()
     try:
-        for epoch in range(start_epoch, tc.epochs):
-            mosaic = epoch < tc.epochs - cfgs.augment.close_mosaic
-            dataset.set_epoch(epoch, mosaic)
-            order = epoch_order(n_train, tc.seed, epoch)
-            first = start_iter if epoch == start_epoch else 0
-            if first == 0:
-                epoch_sums = {"loss": 0.0, "box": 0.0, "cls": 0.0, "dfl": 0.0, "n": 0, "images": 0, "time": 0.0}
-                epoch_sums["skipped"] = 0
-            indices = [
-                int(i)
-                for b in range(first, ipe)
-                for i in order[b * tc.batch + dd.rank * local : b * tc.batch + (dd.rank + 1) * local]
-            ]
-            loader = torch.utils.data.DataLoader(
-                torch.utils.data.Subset(dataset, indices),
-                batch_size=local,
-                shuffle=False,
-                num_workers=tc.workers,
-                collate_fn=collate,
-                pin_memory=dev.type == "cuda",
-            )
-            model.train()
-            bar = tqdm(
-                loader,
-                total=ipe - first,
-                initial=0,
-                desc=f"epoch {epoch + 1}/{tc.epochs}",
-                unit="it",
-                disable=not (progress and dd.main),
-                dynamic_ncols=True,
-            )
-            tick = time.perf_counter()
-            for it, batch in enumerate(bar, start=first):
-                step = epoch * ipe + it
-                lr = learning_rate(step, total, warmup, tc.lr, tc.lr_final)
-                for g in opt.param_groups:
-                    g["lr"] = lr
-                set_bn_momentum(net, step, BN_MOMENTUM)
-                for file, why in batch["skipped"]:
-                    if file not in warned:  # once per file; metrics.csv counts them per epoch
-                        log.warning("skipped image %s: %s", file, why)
-                        warned.add(file)
-                epoch_sums["skipped"] += len(batch["skipped"])
-                if batch["images"] is not None:
-                    images = batch["images"].to(dev, non_blocking=True).float().div_(255.0)
-                    images = images.contiguous(memory_format=torch.channels_last)
-                    raw = model(images)
-                    loss, parts = loss_fn(raw, points, stride, targets_to(batch["targets"], dev))
-                    opt.zero_grad(set_to_none=True)
-                    loss.backward()
-                    nn.utils.clip_grad_norm_(net.parameters(), tc.grad_clip)
-                    opt.step()
-                    ema.update(net)
-                    epoch_sums["loss"] += float(loss.detach())
-                    for k, v in parts.items():
-                        epoch_sums[k] += v
-                    epoch_sums["n"] += 1
-                    epoch_sums["images"] += images.shape[0] * dd.world
-                    n = max(epoch_sums["n"], 1)
-                    bar.set_postfix(loss=f"{epoch_sums['loss'] / n:.3f}", lr=f"{lr:.2e}")
-                iters_this_call += 1
-                done = it + 1
-                stopping = stop.raised or (tc.stop_after_iters > 0 and iters_this_call >= tc.stop_after_iters)
-                periodic = tc.save_every_iters > 0 and done % tc.save_every_iters == 0
-                if done < ipe and (stopping or periodic):
-                    epoch_sums["time"] += time.perf_counter() - tick
-                    tick = time.perf_counter()
-                    save_last(epoch, done)
-                if stopping and done < ipe:
-                    bar.close()
-                    if dd.main:
-                        log.info("stopped at epoch %d, iteration %d/%d; --resume continues", epoch + 1, done, ipe)
-                    return {"stopped": True, "epoch": epoch, "iter": done}
-            bar.close()
-            epoch_sums["time"] += time.perf_counter() - tick
-            n = max(epoch_sums["n"], 1)
-            row: dict[str, Any] = {
-                "epoch": epoch + 1,
-                "iters": (epoch + 1) * ipe,
-                "lr": learning_rate((epoch + 1) * ipe - 1, total, warmup, tc.lr, tc.lr_final),
-                "loss": epoch_sums["loss"] / n,
-                "box": epoch_sums["box"] / n,
-                "cls": epoch_sums["cls"] / n,
-                "dfl": epoch_sums["dfl"] / n,
-                "train_s": epoch_sums["time"],
-                "images_per_s": epoch_sums["images"] / max(epoch_sums["time"], 1e-9),
-                "skipped_images": int(epoch_sums["skipped"]),
-            }
-            validate = (epoch + 1) % tc.val_every == 0 or epoch + 1 == tc.epochs
-            calibrated = None
-            if dd.main and validate:
-                calib_idx = [int(i) for i in order[: tc.bn_calib_images]]
-                calibrated = recalibrate_bn(ema.module, dataset, calib_idx, local, dev) if calib_idx else ema.module
-                det = Detector(copy.deepcopy(calibrated), categories, tc.imgsz, cfgs.post, dev)
-                metrics, _, _ = evaluate_split(
-                    det, val_data, batch=max(local, 1), workers=tc.workers, progress=progress
-                )
-                row.update({k: metrics[k] for k in ("AP", "AP50", "AP75", "AP_small", "AR100")})
-                if metrics["AP"] > best_ap:
-                    best_ap = metrics["AP"]
-                    best = make_checkpoint(
-                        net, calibrated.state_dict(), categories, tc.imgsz, cfgs.post, metrics, run_info
-                    )
-                    best["metrics"]["epoch"] = epoch + 1
-                    atomic_torch_save(out / "best.pt", best)
-            else:
-                row.update({k: "" for k in ("AP", "AP50", "AP75", "AP_small", "AR100")})
-            history.append(row)
-            if dd.main:
-                log.info(
-                    "epoch %d/%d: loss %.4f (box %.4f cls %.4f dfl %.4f)%s, %.1f images/s%s",
-                    epoch + 1,
-                    tc.epochs,
-                    row["loss"],
-                    row["box"],
-                    row["cls"],
-                    row["dfl"],
-                    f", val AP {row['AP']:.4f} AP50 {row['AP50']:.4f}" if validate else "",
-                    row["images_per_s"],
-                    f", {row['skipped_images']} images skipped" if row["skipped_images"] else "",
-                )
-                write_metrics_csv(out / "metrics.csv", history)
-                plot_curves(out / "curves.png", history)
-            save_last(epoch + 1, 0, calibrated)
-            if dd.world > 1:
-                dist.barrier()
-            if stop.raised:
+        for epoch in range(st.epoch, tc.epochs):
+            stopped_at = train_epoch(run, st, loop, epoch)
+            if stopped_at is not None:
+                return {"stopped": True, "epoch": epoch, "iter": stopped_at}
+            end_epoch(run, st, loop, epoch)
+            if loop.stop.raised:
                 if dd.main:
                     log.info("stopped after epoch %d; --resume continues", epoch + 1)
                 return {"stopped": True, "epoch": epoch + 1, "iter": 0}
     finally:
-        stop.restore()
+        loop.stop.restore()
+    return finish(run, st)
+
+
+def train_epoch(run: Run, st: State, loop: Loop, epoch: int) -> int | None:
+    """The iterations of one epoch from ``st.iter`` on; the iteration it stopped at, or None when it ran through."""
+    tc, dd, ipe = run.cfgs.train, run.dd, run.iters_per_epoch
+    local = tc.batch // dd.world
+    loop.dataset.set_epoch(epoch, epoch < tc.epochs - run.cfgs.augment.close_mosaic)
+    order = epoch_order(len(run.train.images), tc.seed, epoch)
+    first = st.iter if epoch == st.epoch else 0
+    if first == 0:
+        st.epoch_sums = {"loss": 0.0, "box": 0.0, "cls": 0.0, "dfl": 0.0, "n": 0, "images": 0, "time": 0.0}
+        st.epoch_sums["skipped"] = 0
+    indices = [
+        int(i)
+        for b in range(first, ipe)
+        for i in order[b * tc.batch + dd.rank * local : b * tc.batch + (dd.rank + 1) * local]
+    ]
+    loader = torch.utils.data.DataLoader(
+        torch.utils.data.Subset(loop.dataset, indices),
+        batch_size=local,
+        shuffle=False,
+        num_workers=tc.workers,
+        collate_fn=collate,
+        pin_memory=run.dev.type == "cuda",
+    )
+    loop.model.train()
+    show = run.progress and dd.main
+    bar = tqdm(
+        loader,
+        total=ipe - first,
+        desc=f"epoch {epoch + 1}/{tc.epochs}",
+        unit="it",
+        disable=not show,
+        dynamic_ncols=True,
+    )
+    tick = time.perf_counter()
+    for it, batch in enumerate(bar, start=first):
+        train_step(run, st, loop, epoch * ipe + it, batch, bar)
+        loop.iters_this_call += 1
+        done = it + 1
+        stopping = loop.stop.raised or (tc.stop_after_iters > 0 and loop.iters_this_call >= tc.stop_after_iters)
+        periodic = tc.save_every_iters > 0 and done % tc.save_every_iters == 0
+        if done < ipe and (stopping or periodic):
+            st.epoch_sums["time"] += time.perf_counter() - tick
+            tick = time.perf_counter()
+            save_last(run, st, epoch, done)
+        if stopping and done < ipe:
+            bar.close()
+            if dd.main:
+                log.info("stopped at epoch %d, iteration %d/%d; --resume continues", epoch + 1, done, ipe)
+            return done
+    bar.close()
+    st.epoch_sums["time"] += time.perf_counter() - tick
+    return None
+
+
+def train_step(run: Run, st: State, loop: Loop, step: int, batch: dict[str, Any], bar: tqdm) -> None:
+    """One optimiser step on ``batch`` at the learning rate of global iteration ``step``."""
+    tc, sums = run.cfgs.train, st.epoch_sums
+    lr = learning_rate(step, loop.total, loop.warmup, tc.lr, tc.lr_final)
+    for g in st.opt.param_groups:
+        g["lr"] = lr
+    set_bn_momentum(st.net, step, BN_MOMENTUM)
+    for file, why in batch["skipped"]:
+        if file not in loop.warned:  # once per file; metrics.csv counts them per epoch
+            log.warning("skipped image %s: %s", file, why)
+            loop.warned.add(file)
+    sums["skipped"] += len(batch["skipped"])
+    if batch["images"] is None:
+        return
+    images = batch["images"].to(run.dev, non_blocking=True).float().div_(255.0)
+    images = images.contiguous(memory_format=torch.channels_last)
+    raw = loop.model(images)
+    loss, parts = loop.loss_fn(raw, loop.points, loop.stride, targets_to(batch["targets"], run.dev))
+    st.opt.zero_grad(set_to_none=True)
+    loss.backward()
+    nn.utils.clip_grad_norm_(st.net.parameters(), tc.grad_clip)
+    st.opt.step()
+    st.ema.update(st.net)
+    sums["loss"] += float(loss.detach())
+    for k, v in parts.items():
+        sums[k] += v
+    sums["n"] += 1
+    sums["images"] += images.shape[0] * run.dd.world
+    bar.set_postfix(loss=f"{sums['loss'] / max(sums['n'], 1):.3f}", lr=f"{lr:.2e}")
+
+
+def end_epoch(run: Run, st: State, loop: Loop, epoch: int) -> None:
+    """After an epoch's last iteration: validate when due, record the row, save, report."""
+    tc, ipe = run.cfgs.train, run.iters_per_epoch
+    row = epoch_row(
+        st.epoch_sums, epoch, ipe, learning_rate((epoch + 1) * ipe - 1, loop.total, loop.warmup, tc.lr, tc.lr_final)
+    )
+    validate = (epoch + 1) % tc.val_every == 0 or epoch + 1 == tc.epochs
+    calibrated = None
+    if run.dd.main and validate:
+        order = epoch_order(len(run.train.images), tc.seed, epoch)
+        calibrated, metrics = validate_epoch(run, st, loop, [int(i) for i in order[: tc.bn_calib_images]])
+        row.update({k: metrics[k] for k in VAL_FIELDS})
+        if metrics["AP"] > st.best_ap:
+            st.best_ap = metrics["AP"]
+            best = make_checkpoint(
+                st.net, calibrated.state_dict(), run.train.categories, tc.imgsz, run.cfgs.post, metrics, run.info
+            )
+            best["metrics"]["epoch"] = epoch + 1
+            atomic_torch_save(run.out / "best.pt", best)
+    else:
+        row.update({k: "" for k in VAL_FIELDS})
+    st.history.append(row)
+    if run.dd.main:
+        log_epoch(row, tc.epochs, validate)
+        write_metrics_csv(run.out / "metrics.csv", st.history)
+        plot_curves(run.out / "curves.png", st.history)
+    save_last(run, st, epoch + 1, 0, calibrated)
+    if run.dd.world > 1:
+        dist.barrier()
+
+
+VAL_FIELDS = ("AP", "AP50", "AP75", "AP_small", "AR100")
+
+
+def epoch_row(sums: dict[str, float], epoch: int, ipe: int, lr: float) -> dict[str, Any]:
+    """The epoch's ``metrics.csv`` row, before validation."""
+    n = max(sums["n"], 1)
+    return {
+        "epoch": epoch + 1,
+        "iters": (epoch + 1) * ipe,
+        "lr": lr,
+        "loss": sums["loss"] / n,
+        "box": sums["box"] / n,
+        "cls": sums["cls"] / n,
+        "dfl": sums["dfl"] / n,
+        "train_s": sums["time"],
+        "images_per_s": sums["images"] / max(sums["time"], 1e-9),
+        "skipped_images": int(sums["skipped"]),
+    }
+
+
+def validate_epoch(run: Run, st: State, loop: Loop, calib_idx: list[int]) -> tuple[YoloNet, dict[str, Any]]:
+    """The EMA network with recalibrated batch norm, and its COCO metrics on the validation split."""
+    tc = run.cfgs.train
+    local = tc.batch // run.dd.world
+    ema = st.ema.module
+    calibrated = recalibrate_bn(ema, loop.dataset, calib_idx, local, run.dev) if calib_idx else ema
+    det = Detector(copy.deepcopy(calibrated), run.train.categories, tc.imgsz, run.cfgs.post, run.dev)
+    metrics, _, _ = evaluate_split(det, run.val, batch=max(local, 1), workers=tc.workers, progress=run.progress)
+    return calibrated, metrics
+
+
+def log_epoch(row: dict[str, Any], epochs: int, validated: bool) -> None:
+    log.info(
+        "epoch %d/%d: loss %.4f (box %.4f cls %.4f dfl %.4f)%s, %.1f images/s%s",
+        row["epoch"],
+        epochs,
+        row["loss"],
+        row["box"],
+        row["cls"],
+        row["dfl"],
+        f", val AP {row['AP']:.4f} AP50 {row['AP50']:.4f}" if validated else "",
+        row["images_per_s"],
+        f", {row['skipped_images']} images skipped" if row["skipped_images"] else "",
+    )
+
+
+def save_last(run: Run, st: State, epoch: int, it: int, inference: YoloNet | None = None) -> None:
+    """last.pt: the training state, and as inference weights the calibrated EMA when there is one."""
+    st.epoch, st.iter = epoch, it
+    if not run.dd.main:
+        return
+    weights = (inference or st.ema.module).state_dict()
+    tc = run.cfgs.train
+    ckpt = make_checkpoint(st.net, weights, run.train.categories, tc.imgsz, run.cfgs.post, {}, run.info)
+    ckpt["state"] = st.to_dict()
+    atomic_torch_save(run.out / "last.pt", ckpt)
+
+
+def finish(run: Run, st: State) -> dict[str, Any]:
+    """The run's result once every epoch ran; ``best.pt`` exists afterwards."""
+    dd, out, tc = run.dd, run.out, run.cfgs.train
     if dd.main and not (out / "best.pt").exists():
         # no validation ran in this call (a resumed, already finished run): keep best.pt consistent
+        weights = st.ema.module.state_dict()
         atomic_torch_save(
-            out / "best.pt", make_checkpoint(net, ema.module.state_dict(), categories, tc.imgsz, cfgs.post)
+            out / "best.pt", make_checkpoint(st.net, weights, run.train.categories, tc.imgsz, run.cfgs.post)
         )
     best_metrics = load_checkpoint(out / "best.pt")["metrics"] if dd.main else {}
     if dd.world > 1:
         dist.destroy_process_group()
-    return {"stopped": False, "best": best_metrics, "history": history, "main": dd.main}
-
-
-def _dataset_summary(data: Path) -> Any:
-    """The data set's own ``dataset.json`` (config, seed, counts) when present and small, for provenance."""
-    path = data / "dataset.json"
-    if not path.is_file() or path.stat().st_size > 200_000:
-        return None
-    try:
-        return json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError):
-        return None
+    return {"stopped": False, "best": best_metrics, "history": st.history, "main": dd.main}

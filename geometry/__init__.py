@@ -23,10 +23,15 @@ quaternions
     conversion to and from rotation matrices.
 transforms
     rigid 4x4 transforms: validation, composition helpers, inverse, pose
-    conversions, yaw about the world z axis.
+    conversions, yaw about the world z axis; rotation matrices: about an axis,
+    frames from an exact axis and a hinted one (Gram-Schmidt), the smallest
+    rotation between two directions, the nearest rotation (SVD), roll-pitch-yaw
+    (URDF: extrinsic x, y, z, ``R = Rz Ry Rx``); rotation and translation errors
+    (degrees, millimetres).
 camera
     pinhole intrinsics, projection, back-projection, depth images to points,
-    look-at camera poses, OpenGL <-> OpenCV camera frame conversion.
+    look-at camera poses, OpenGL <-> OpenCV camera frame conversion,
+    pixel-centre <-> pixel-edge intrinsics and pixels, pixels of a resized image.
 
 This package must not import any simulator, renderer or learning library;
 numpy and scipy only.

@@ -30,6 +30,48 @@ def check_intrinsics(K: ArrayLike, name: str = "K") -> FloatArray:
     return arr
 
 
+PIXEL_EDGE_OFFSET = 0.5
+"""Pixel-edge minus pixel-centre coordinates: ``u_edge = u_centre + 1/2``.
+
+Pixel-centre coordinates (OpenCV, this toolkit) put the centre of the top-left
+pixel at (0, 0); pixel-edge ones (OpenGL-style renderers such as SAPIEN and
+pyrender, COLMAP) put its top-left corner there.
+"""
+
+
+def intrinsics_edge_from_centre(K: ArrayLike) -> FloatArray:
+    """K (3, 3) in pixel-edge coordinates from K (3, 3) in pixel-centre ones: ``cx + 1/2``, ``cy + 1/2``."""
+    out = np.array(K, dtype=np.float64)
+    out[:2, 2] += PIXEL_EDGE_OFFSET
+    return out
+
+
+def intrinsics_centre_from_edge(K: ArrayLike) -> FloatArray:
+    """K (3, 3) in pixel-centre coordinates from K (3, 3) in pixel-edge ones: ``cx - 1/2``, ``cy - 1/2``."""
+    out = np.array(K, dtype=np.float64)
+    out[:2, 2] -= PIXEL_EDGE_OFFSET
+    return out
+
+
+def pixels_edge_from_centre(uv: ArrayLike) -> FloatArray:
+    """Pixel-edge coordinates (..., 2) of pixel-centre ones (..., 2): ``u + 1/2``, ``v + 1/2``."""
+    return np.asarray(uv, dtype=np.float64) + PIXEL_EDGE_OFFSET
+
+
+def pixels_centre_from_edge(uv: ArrayLike) -> FloatArray:
+    """Pixel-centre coordinates (..., 2) of pixel-edge ones (..., 2): ``u - 1/2``, ``v - 1/2``."""
+    return np.asarray(uv, dtype=np.float64) - PIXEL_EDGE_OFFSET
+
+
+def rescale_pixels(uv: ArrayLike, scale: float | ArrayLike) -> FloatArray:
+    """Pixel-centre coordinates (..., 2) of the same points in an image resized by ``scale``.
+
+    Pixel edges scale, centres do not: ``u' = scale (u + 1/2) - 1/2``; ``scale`` is
+    a number or per-axis ``(s_u, s_v)`` (new size / old size).
+    """
+    return np.asarray(scale, dtype=np.float64) * (np.asarray(uv, dtype=np.float64) + 0.5) - 0.5
+
+
 def intrinsics_from_fov(width: int, height: int, fovy_deg: float) -> FloatArray:
     """Square-pixel K for an image of ``width`` x ``height`` pixels and vertical field of view.
 

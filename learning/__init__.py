@@ -66,6 +66,7 @@ pose_kmp        PoseKMP: positions and orientations through a tangent space
 skill           the pipeline, Skill.plan in the base frame
 skill_file      skill model files without pickle
 plots           the thesis figures (PNG) and a rerun recording
+errors          LearningError, the bad-input error (a common.errors.InputError)
 cli             the command line
 
 This package owns the learning maths and its file formats.  Quaternion and

@@ -7,9 +7,10 @@
         [--start X Y Z QW QX QY QZ] [--end X Y Z QW QX QY QZ] [--n 100] --out traj.csv
     python -m learning plot --demos DIR --out fig.png [--rrd traj.rrd] [--frame object]
 
-Bad input ends with one line ``learning <command>: error: ...`` on stderr and
-exit status 2; outputs are written atomically and never replace an existing
-file without ``--overwrite``.
+Bad input ends with one line ``python -m learning <command>: error: ...`` on
+stderr and exit status 2 (a bug: its traceback, exit status 1; see
+:mod:`common.cli`); outputs are written atomically and never replace an
+existing file without ``--overwrite``.
 
 ``predict`` writes a CSV with header ``t,x,y,z,qw,qx,qy,qz,cov_00,cov_01,...,cov_55``:
 time (s), TCP position (m) and quaternion in the base frame, then the upper
@@ -23,13 +24,24 @@ import argparse
 import dataclasses
 import sys
 from collections.abc import Sequence
-from typing import NoReturn
 
 import numpy as np
 from tqdm import tqdm
 
+from common.cli import (
+    Parser,
+    int_in,
+    nonnegative_float,
+    nonnegative_int,
+    number,
+    positive_float,
+    positive_int,
+    run,
+)
 from common.files import atomic_write, check_writable
+from common.types import FloatArray
 from learning.demonstrations import Demonstration, read_demonstrations, transform_from_vector
+from learning.errors import LearningError
 from learning.skill import Plan, SkillConfig, learn
 from learning.skill_file import load_skill, save_skill
 
@@ -37,30 +49,39 @@ TRIU = np.triu_indices(6)
 PLAN_COLUMNS = ["t", "x", "y", "z", "qw", "qx", "qy", "qz"] + [f"cov_{i}{j}" for i, j in zip(*TRIU)]
 
 
-class Parser(argparse.ArgumentParser):
-    """argparse with a one-line error message and exit status 2."""
-
-    def error(self, message: str) -> NoReturn:
-        self.exit(2, f"{self.prog}: error: {message}\n")
-
-
 def add_config_arguments(p: argparse.ArgumentParser) -> None:
     d = SkillConfig()
     p.add_argument("--frame", default=d.frame, help=f"skill frame from the demo metadata, or 'base' ({d.frame})")
-    p.add_argument("--components", type=int, default=d.n_components, help=f"GMM components ({d.n_components})")
-    p.add_argument("--samples", type=int, default=d.n_samples, help=f"samples per demo after DTW ({d.n_samples})")
-    p.add_argument("--window", type=float, default=d.window, help="DTW band half-width in samples (none)")
-    p.add_argument("--w-rot", type=float, default=d.w_rot, help=f"DTW rotation weight, m^2/rad^2 ({d.w_rot})")
+    at_least_2 = int_in(2)
+    p.add_argument("--components", type=positive_int, default=d.n_components, help=f"GMM components ({d.n_components})")
+    p.add_argument(
+        "--samples", type=at_least_2, default=d.n_samples, help=f"samples per demo after DTW, >= 2 ({d.n_samples})"
+    )
+    p.add_argument("--window", type=nonnegative_float, default=d.window, help="DTW band half-width in samples (none)")
+    p.add_argument(
+        "--w-rot", type=nonnegative_float, default=d.w_rot, help=f"DTW rotation weight, m^2/rad^2 ({d.w_rot})"
+    )
     p.add_argument("--init", choices=("kmeans", "time"), default=d.init, help=f"GMM initialisation ({d.init})")
-    p.add_argument("--tol", type=float, default=d.tol, help=f"EM log-likelihood gain to stop at ({d.tol:g})")
-    p.add_argument("--max-iter", type=int, default=d.max_iter, help=f"most EM iterations ({d.max_iter})")
-    p.add_argument("--reg-covar", type=float, default=d.reg_covar, help=f"GMM covariance ridge ({d.reg_covar:g})")
-    p.add_argument("--seed", type=int, default=d.random_state, help=f"k-means seed ({d.random_state})")
-    p.add_argument("--database-size", type=int, default=d.n_database, help=f"GMR phases ({d.n_database})")
-    p.add_argument("--length-scale", type=float, default=d.length_scale, help=f"KMP length scale ({d.length_scale})")
-    p.add_argument("--lambda-mean", type=float, default=d.lambda_mean, help=f"KMP lambda ({d.lambda_mean})")
-    p.add_argument("--lambda-cov", type=float, default=d.lambda_cov, help=f"KMP lambda_c ({d.lambda_cov})")
-    p.add_argument("--via-variance", type=float, default=d.via_variance, help=f"via covariance ({d.via_variance:g} I)")
+    p.add_argument(
+        "--tol", type=nonnegative_float, default=d.tol, help=f"EM log-likelihood gain to stop at ({d.tol:g})"
+    )
+    p.add_argument("--max-iter", type=positive_int, default=d.max_iter, help=f"most EM iterations ({d.max_iter})")
+    p.add_argument(
+        "--reg-covar", type=nonnegative_float, default=d.reg_covar, help=f"GMM covariance ridge ({d.reg_covar:g})"
+    )
+    p.add_argument("--seed", type=nonnegative_int, default=d.random_state, help=f"k-means seed ({d.random_state})")
+    p.add_argument("--database-size", type=at_least_2, default=d.n_database, help=f"GMR phases, >= 2 ({d.n_database})")
+    p.add_argument(
+        "--length-scale", type=positive_float, default=d.length_scale, help=f"KMP length scale ({d.length_scale})"
+    )
+    p.add_argument("--lambda-mean", type=positive_float, default=d.lambda_mean, help=f"KMP lambda ({d.lambda_mean})")
+    p.add_argument("--lambda-cov", type=positive_float, default=d.lambda_cov, help=f"KMP lambda_c ({d.lambda_cov})")
+    p.add_argument(
+        "--via-variance",
+        type=nonnegative_float,
+        default=d.via_variance,
+        help=f"via covariance ({d.via_variance:g} I)",
+    )
 
 
 def config_from(args: argparse.Namespace) -> SkillConfig:
@@ -85,8 +106,10 @@ def config_from(args: argparse.Namespace) -> SkillConfig:
 
 
 def build_parser() -> Parser:
-    parser = Parser(prog="learning", description="Learn pose trajectories from demonstrations (DTW, GMM/GMR, KMP).")
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
+    parser = Parser(
+        prog="python -m learning", description="Learn pose trajectories from demonstrations (DTW, GMM/GMR, KMP)."
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
     fit = sub.add_parser("fit", help="learn a skill file from a folder of demonstrations")
     fit.add_argument("--demos", required=True, help="folder of <stem>.csv + <stem>.json demonstrations")
     fit.add_argument("--out", required=True, help="skill file to write (.npz)")
@@ -94,10 +117,10 @@ def build_parser() -> Parser:
     add_config_arguments(fit)
     pred = sub.add_parser("predict", help="plan a base-frame trajectory from a skill file")
     pred.add_argument("--model", required=True, help="skill file (.npz) written by 'fit'")
-    pred.add_argument("--object-pose", nargs=7, type=float, metavar="V", help="T_base_<frame>: x y z qw qx qy qz")
-    pred.add_argument("--start", nargs=7, type=float, metavar="V", help="start TCP pose in the base frame")
-    pred.add_argument("--end", nargs=7, type=float, metavar="V", help="end TCP pose in the base frame")
-    pred.add_argument("--n", type=int, default=100, help="number of samples (100)")
+    pred.add_argument("--object-pose", nargs=7, type=number, metavar="V", help="T_base_<frame>: x y z qw qx qy qz")
+    pred.add_argument("--start", nargs=7, type=number, metavar="V", help="start TCP pose in the base frame")
+    pred.add_argument("--end", nargs=7, type=number, metavar="V", help="end TCP pose in the base frame")
+    pred.add_argument("--n", type=int_in(2), default=100, help="number of samples, >= 2 (100)")
     pred.add_argument("--out", required=True, help="trajectory CSV to write")
     pred.add_argument("--overwrite", action="store_true", help="replace an existing output file")
     plot = sub.add_parser("plot", help="draw the thesis figures (PNG) and a rerun recording")
@@ -141,15 +164,24 @@ def plan_rows(plan: Plan) -> np.ndarray:
     return np.concatenate([plan.t[:, None], plan.positions, plan.quaternions, cov], axis=1)
 
 
+def pose_flag(values: Sequence[float] | None, flag: str) -> FloatArray | None:
+    """The transform (4, 4) of a 7-number pose flag, None when it was not given."""
+    if values is None:
+        return None
+    try:
+        return transform_from_vector(values, flag)
+    except ValueError as err:  # a quaternion that is not of unit length
+        raise LearningError(str(err)) from None
+
+
 def run_predict(args: argparse.Namespace) -> int:
     check_writable(args.out, args.overwrite)
     skill = load_skill(args.model)
     if args.object_pose is None and skill.frame != "base":
-        raise ValueError(f"--object-pose is required: the skill is in frame '{skill.frame}'")
-    T = np.eye(4) if args.object_pose is None else transform_from_vector(args.object_pose, "--object-pose")
-    start = None if args.start is None else transform_from_vector(args.start, "--start")
-    end = None if args.end is None else transform_from_vector(args.end, "--end")
-    plan = skill.plan(T, start, end, args.n)
+        raise LearningError(f"--object-pose is required: the skill is in frame '{skill.frame}'")
+    T = pose_flag(args.object_pose, "--object-pose")
+    start, end = pose_flag(args.start, "--start"), pose_flag(args.end, "--end")
+    plan = skill.plan(np.eye(4) if T is None else T, start, end, args.n)
     with atomic_write(args.out, args.overwrite, "w") as f:
         np.savetxt(f, plan_rows(plan), delimiter=",", fmt="%.17g", header=",".join(PLAN_COLUMNS), comments="")
     print(f"planned {len(plan.t)} poses over {plan.t[-1]:.3f} s in the base frame; wrote {args.out}")
@@ -174,20 +206,8 @@ def run_plot(args: argparse.Namespace) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point; returns the exit status (0 ok, 2 bad input)."""
+    """Entry point; returns the exit status (see common.cli: 0 ok, 2 bad input, 1 a bug, 130 interrupted)."""
     parser = build_parser()
     args = parser.parse_args(argv)
-    run = {"fit": run_fit, "predict": run_predict, "plot": run_plot}[args.command]
-    try:
-        return run(args)
-    except (
-        ValueError,
-        FileExistsError,
-        FileNotFoundError,
-        IsADirectoryError,
-        NotADirectoryError,
-        PermissionError,
-    ) as err:
-        message = " ".join(str(err).split())
-        print(f"learning {args.command}: error: {message}", file=sys.stderr)
-        return 2
+    command = {"fit": run_fit, "predict": run_predict, "plot": run_plot}[args.command]
+    return run(f"{parser.prog} {args.command}", command, args)

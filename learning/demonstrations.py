@@ -38,6 +38,7 @@ from common.files import atomic_write, check_writable
 from common.types import FloatArray
 from geometry.quaternions import check_quaternions
 from geometry.transforms import check_transform, pose_from_transform, transform_from_pose
+from learning.errors import LearningError
 
 DEMO_FORMAT = "tidybot-demonstration"
 DEMO_FORMAT_VERSION = 1
@@ -289,15 +290,15 @@ def write_demonstration(path: str | os.PathLike[str], demo: Demonstration, overw
 
 def _read_metadata(json_path: Path) -> dict[str, Any]:
     if not json_path.is_file():
-        raise ValueError(f"{json_path}: metadata file missing (every <stem>.csv needs a <stem>.json beside it)")
+        raise LearningError(f"{json_path}: metadata file missing (every <stem>.csv needs a <stem>.json beside it)")
     try:
         meta = json.loads(json_path.read_text(encoding="utf-8"))
     except (json.JSONDecodeError, UnicodeDecodeError) as err:
-        raise ValueError(f"{json_path}: not valid JSON ({err})") from None
+        raise LearningError(f"{json_path}: not valid JSON ({err})") from None
     if not isinstance(meta, dict) or meta.get("format") != DEMO_FORMAT:
-        raise ValueError(f"{json_path}: expected a JSON object with format {DEMO_FORMAT!r}")
+        raise LearningError(f"{json_path}: expected a JSON object with format {DEMO_FORMAT!r}")
     if meta.get("version") != DEMO_FORMAT_VERSION:
-        raise ValueError(
+        raise LearningError(
             f"{json_path}: demonstration format version {meta.get('version')!r}, "
             f"this toolkit reads version {DEMO_FORMAT_VERSION}"
         )
@@ -323,40 +324,47 @@ def read_demonstration(path: str | os.PathLike[str], drop_repeated: bool = True)
 
     Raises
     ------
-    ValueError
-        Naming the file and what is wrong with it.
+    LearningError
+        (a ValueError) Naming the file and what is wrong with it.
     """
     csv_path = Path(path)
     if not csv_path.is_file():
-        raise ValueError(f"{csv_path}: no such demonstration file")
+        raise LearningError(f"{csv_path}: no such demonstration file")
     meta = _read_metadata(sidecar_path(csv_path))
     with open(csv_path, encoding="utf-8") as f:
         header = f.readline().strip().replace(" ", "")
     if header != CSV_HEADER:
-        raise ValueError(f"{csv_path}: header must be {CSV_HEADER!r}, got {header[:80]!r}")
+        raise LearningError(f"{csv_path}: header must be {CSV_HEADER!r}, got {header[:80]!r}")
     try:
         arr = np.loadtxt(csv_path, delimiter=",", skiprows=1, ndmin=2, dtype=np.float64)
     except ValueError as err:
-        raise ValueError(f"{csv_path}: not a numeric CSV with 8 columns ({err})") from None
+        raise LearningError(f"{csv_path}: not a numeric CSV with 8 columns ({err})") from None
     if arr.size == 0:
         arr = arr.reshape(0, 8)
     frames: dict[str, FloatArray] = {}
     raw_frames = meta.get("frames", {})
     if not isinstance(raw_frames, dict):
-        raise ValueError(f"{sidecar_path(csv_path)}: 'frames' must be an object of name -> pose")
+        raise LearningError(f"{sidecar_path(csv_path)}: 'frames' must be an object of name -> pose")
     for key, pose in raw_frames.items():
         try:
             frames[key] = transform_from_vector(
                 [*pose["position"], *pose["quaternion"]], f"{sidecar_path(csv_path)}: frame {key!r}"
             )
         except (KeyError, TypeError):
-            raise ValueError(
+            raise LearningError(
                 f"{sidecar_path(csv_path)}: frame {key!r} needs 'position' [x, y, z] and 'quaternion' [w, x, y, z]"
             ) from None
+        except ValueError as err:  # the pose's checks: NaN, not a unit quaternion
+            raise LearningError(str(err)) from None
     rate = meta.get("rate_hz")
-    demo, dropped = demonstration_from_array(
-        arr, frames, None if rate is None else float(rate), csv_path.stem, drop_repeated
-    )
+    try:
+        rate_hz = None if rate is None else float(rate)
+    except (TypeError, ValueError):
+        raise LearningError(f"{sidecar_path(csv_path)}: rate_hz must be a number or null, got {rate!r}") from None
+    try:
+        demo, dropped = demonstration_from_array(arr, frames, rate_hz, csv_path.stem, drop_repeated)
+    except ValueError as err:  # the file's samples fail the Demonstration's checks (clock, NaN, quaternions)
+        raise LearningError(str(err)) from None
     if meta.get("base_frame", "base") != "base":
         demo = Demonstration(
             demo.t, demo.positions, demo.quaternions, demo.frames, demo.rate_hz, demo.name, str(meta["base_frame"])
@@ -370,14 +378,14 @@ def read_demonstrations(
     """Read every ``*.csv`` demonstration of a folder, in name order.
 
     Returns the demonstrations and, per demonstration, the number of repeated
-    timestamps dropped.  Raises ValueError if the folder has none.
+    timestamps dropped.  Raises LearningError (a ValueError) if the folder has none.
     """
     d = Path(directory)
     if not d.is_dir():
-        raise ValueError(f"{d}: not a folder of demonstrations")
+        raise LearningError(f"{d}: not a folder of demonstrations")
     files = sorted(d.glob("*.csv"))
     if not files:
-        raise ValueError(f"{d}: no demonstration files (*.csv with a .json beside each)")
+        raise LearningError(f"{d}: no demonstration files (*.csv with a .json beside each)")
     demos, dropped = [], []
     for f in files:
         demo, n = read_demonstration(f, drop_repeated)

@@ -24,6 +24,7 @@ from common.types import FloatArray
 from geometry.quaternions import check_quaternions, conjugate, matrix_from_quaternion, multiply
 from geometry.transforms import check_transform, invert_transform, pose_from_transform
 from learning.demonstrations import Demonstration
+from learning.errors import LearningError
 
 
 def _frame_rotation(T_base_frame: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -90,14 +91,14 @@ def demonstration_in_frame(demo: Demonstration, frame: str) -> Demonstration:
 
     Raises
     ------
-    ValueError
-        If the demonstration has no frame of that name.
+    LearningError
+        (a ValueError) If the demonstration has no frame of that name.
     """
     if frame == demo.frame:
         return demo
     if frame not in demo.frames:
         have = ", ".join(sorted(demo.frames)) or "none"
-        raise ValueError(f"{demo.name or 'demonstration'}: no frame {frame!r} in its metadata (has: {have})")
+        raise LearningError(f"{demo.name or 'demonstration'}: no frame {frame!r} in its metadata (has: {have})")
     T_base_frame = demo.frames[frame]
     p, q = to_frame(demo.positions, demo.quaternions, T_base_frame)
     T_frame_base = invert_transform(T_base_frame)

@@ -30,6 +30,7 @@ from scipy.linalg import solve_triangular
 
 from common.types import FloatArray, IntArray
 from learning.database import ReferenceDatabase
+from learning.errors import LearningError
 
 LOG_2PI = math.log(2.0 * math.pi)
 
@@ -133,8 +134,8 @@ def log_gaussians(X: FloatArray, means: FloatArray, covs: FloatArray) -> FloatAr
 
     Raises
     ------
-    ValueError
-        If a covariance is not positive definite (singular data; raise ``reg_covar``).
+    LearningError
+        (a ValueError) If a covariance is not positive definite (singular data; raise ``reg_covar``).
     """
     n, D = X.shape
     C = len(means)
@@ -143,7 +144,7 @@ def log_gaussians(X: FloatArray, means: FloatArray, covs: FloatArray) -> FloatAr
     except np.linalg.LinAlgError:
         low = np.linalg.eigvalsh(covs)[:, 0]
         c = int(np.argmin(low))
-        raise ValueError(
+        raise LearningError(
             f"covariance of component {c} is singular or not positive definite (smallest eigenvalue "
             f"{low[c]:.3g}); the data is degenerate in some direction: raise reg_covar"
         ) from None

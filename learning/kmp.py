@@ -64,6 +64,7 @@ from scipy.linalg import LinAlgError, blas, cho_solve, cholesky
 
 from common.types import FloatArray
 from learning.database import DEFAULT_VIA_VARIANCE, VIA_DT_TOL, ReferenceDatabase, insert_via_points
+from learning.errors import LearningError
 
 
 def kernel(ta: ArrayLike, tb: ArrayLike, length_scale: float) -> FloatArray:
@@ -124,11 +125,11 @@ def system_matrix(db: ReferenceDatabase, length_scale: float, lam: float, deriva
 
 
 def factorize(A: FloatArray, lam: float) -> FloatArray:
-    """Lower Cholesky factor of ``K + lam Sigma``; ValueError if it is not positive definite."""
+    """Lower Cholesky factor of ``K + lam Sigma``; LearningError (a ValueError) if it is not positive definite."""
     try:
         return cholesky(A, lower=True, check_finite=False)
     except LinAlgError:
-        raise ValueError(
+        raise LearningError(
             f"KMP: K + {lam:g} * Sigma is not positive definite: the database covariances are singular where "
             "kernel rows coincide (repeated times?); regularise the covariances or raise lambda"
         ) from None

@@ -36,6 +36,7 @@ from geometry.transforms import invert_transform, pose_from_transform
 from learning.database import DEFAULT_VIA_VARIANCE, ReferenceDatabase
 from learning.demonstrations import Demonstration, transform_from_pose_like
 from learning.dtw import dtw_align
+from learning.errors import LearningError
 from learning.frames import covariance_to_base, demonstration_in_frame, to_base
 from learning.gmm import GMM
 from learning.kmp import check_hyperparameters
@@ -191,19 +192,19 @@ class Learned:
 
 
 def check_demonstrations(demos: Sequence[Demonstration], config: SkillConfig) -> None:
-    """Raise ValueError if the set is empty or a demonstration is too short for the GMM."""
+    """Raise LearningError (a ValueError) if the set is empty or a demonstration is too short for the GMM."""
     if len(demos) == 0:
-        raise ValueError("learn: needs at least one demonstration, got none")
+        raise LearningError("learn: needs at least one demonstration, got none")
     for d in demos:
         if not isinstance(d, Demonstration):
             raise ValueError(f"learn: expected Demonstration objects, got {type(d).__name__}")
         if len(d) < config.n_components:
-            raise ValueError(
+            raise LearningError(
                 f"{d.name or 'demonstration'}: {len(d)} samples are too few for {config.n_components} GMM "
                 "components (each needs samples from every demonstration); use fewer components"
             )
         if d.duration <= 0:
-            raise ValueError(f"{d.name or 'demonstration'}: zero duration")
+            raise LearningError(f"{d.name or 'demonstration'}: zero duration")
 
 
 def learn(demos: Sequence[Demonstration], config: SkillConfig = SkillConfig()) -> Learned:

@@ -38,6 +38,7 @@ import numpy as np
 from common.files import atomic_write
 from geometry.quaternions import check_quaternions
 from learning.database import ReferenceDatabase
+from learning.errors import LearningError
 from learning.skill import Skill
 
 SKILL_FORMAT = "tidybot-skill"
@@ -72,23 +73,23 @@ def save_skill(path: str | os.PathLike[str], skill: Skill, overwrite: bool = Fal
 def _scalar(z: dict[str, np.ndarray], key: str, path: Path) -> float:
     v = z[key]
     if v.shape != () or not np.issubdtype(v.dtype, np.number) or not np.isfinite(v):
-        raise ValueError(f"{path}: {key} must be a finite number, got shape {v.shape} dtype {v.dtype}")
+        raise LearningError(f"{path}: {key} must be a finite number, got shape {v.shape} dtype {v.dtype}")
     return float(v)
 
 
 def _string(z: dict[str, np.ndarray], key: str, path: Path) -> str:
     v = z[key]
     if v.shape != () or v.dtype.kind != "U":
-        raise ValueError(f"{path}: {key} must be a string, got shape {v.shape} dtype {v.dtype}")
+        raise LearningError(f"{path}: {key} must be a string, got shape {v.shape} dtype {v.dtype}")
     return str(v)
 
 
 def _shaped(z: dict[str, np.ndarray], key: str, shape: tuple[int, ...], path: Path) -> np.ndarray:
     v = z[key]
     if v.shape != shape or not np.issubdtype(v.dtype, np.floating):
-        raise ValueError(f"{path}: {key} must have shape {shape} (float), got {v.shape} {v.dtype}")
+        raise LearningError(f"{path}: {key} must have shape {shape} (float), got {v.shape} {v.dtype}")
     if not np.all(np.isfinite(v)):
-        raise ValueError(f"{path}: {key} contains NaN or inf")
+        raise LearningError(f"{path}: {key} contains NaN or inf")
     return v.astype(np.float64)
 
 
@@ -97,31 +98,31 @@ def load_skill(path: str | os.PathLike[str]) -> Skill:
 
     Raises
     ------
-    ValueError
-        If the file is missing, not an npz, needs pickle, has another format or
+    LearningError
+        (a ValueError) If the file is missing, not an npz, needs pickle, has another format or
         version, or an array has the wrong shape.
     """
     p = Path(path)
     if not p.is_file():
-        raise ValueError(f"{p}: no such skill file")
+        raise LearningError(f"{p}: no such skill file")
     if not zipfile.is_zipfile(p):
-        raise ValueError(f"{p}: not an .npz skill file (not a zip archive)")
+        raise LearningError(f"{p}: not an .npz skill file (not a zip archive)")
     try:
         with np.load(p, allow_pickle=False) as npz:
             z = {k: npz[k] for k in npz.files}
     except ValueError as err:
         if "pickle" in str(err):
-            raise ValueError(
+            raise LearningError(
                 f"{p}: contains pickled objects; skill files are plain arrays (refusing to unpickle)"
             ) from None
-        raise ValueError(f"{p}: not a skill file ({err})") from None
+        raise LearningError(f"{p}: not a skill file ({err})") from None
     except (OSError, zipfile.BadZipFile, EOFError) as err:
-        raise ValueError(f"{p}: not an .npz skill file ({err})") from None
+        raise LearningError(f"{p}: not an .npz skill file ({err})") from None
     if "format" not in z or z["format"].dtype.kind != "U" or str(z["format"]) != SKILL_FORMAT:
-        raise ValueError(f"{p}: not a skill file (format {z.get('format')!r}, expected {SKILL_FORMAT!r})")
+        raise LearningError(f"{p}: not a skill file (format {z.get('format')!r}, expected {SKILL_FORMAT!r})")
     version = z.get("format_version")
     if version is None or version.shape != () or int(version) != SKILL_FORMAT_VERSION:
-        raise ValueError(
+        raise LearningError(
             f"{p}: skill file format version {None if version is None else version.tolist()!r}, "
             f"this toolkit reads version {SKILL_FORMAT_VERSION}"
         )
@@ -134,14 +135,14 @@ def load_skill(path: str | os.PathLike[str]) -> Skill:
         if k not in z
     ]
     if missing:
-        raise ValueError(f"{p}: skill file lacks {', '.join(missing)}")
+        raise LearningError(f"{p}: skill file lacks {', '.join(missing)}")
     t = z["database_t"]
     if t.ndim != 1 or len(t) == 0:
-        raise ValueError(f"{p}: database_t must have shape (N,) with N >= 1, got {t.shape}")
+        raise LearningError(f"{p}: database_t must have shape (N,) with N >= 1, got {t.shape}")
     N = len(t)
     C = z["gmm_weights"].shape[0] if z["gmm_weights"].ndim == 1 else -1
     if C < 0:
-        raise ValueError(f"{p}: gmm_weights must have shape (C,), got {z['gmm_weights'].shape}")
+        raise LearningError(f"{p}: gmm_weights must have shape (C,), got {z['gmm_weights'].shape}")
     try:
         q_ref = check_quaternions(_shaped(z, "q_ref", (4,), p), f"{p}: q_ref")
         db = ReferenceDatabase(
@@ -150,7 +151,7 @@ def load_skill(path: str | os.PathLike[str]) -> Skill:
             _shaped(z, "database_cov", (N, 6, 6), p),
         )
     except ValueError as err:
-        raise ValueError(f"{p}: {err}") from None
+        raise LearningError(f"{p}: {err}") from None
     return Skill(
         db,
         q_ref,

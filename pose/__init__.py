@@ -57,8 +57,7 @@ icp         visibility, ICP on the support plane (x, y, yaw), fit covariance.
 robust      the robust method (``robust``, ``robust_noicp``).
 grasp       ``grasp_pose`` and ``approach_pose`` (top-down, for the Panda).
 masks       a detection's dark pixels as its object mask (the clamps are black).
-dataset     reading a datagen split (the issue-2 contract).
-pipeline    running methods over a split with ground-truth or detector boxes.
+pipeline    running methods over a split (read by :func:`dataset.read_split`) with ground-truth or detector boxes.
 evaluate    matching, errors, the error table.
 pictures    PNG overlays and a rerun recording.
 cli         ``python -m pose estimate`` and ``python -m pose eval``.

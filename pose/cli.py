@@ -12,13 +12,14 @@ eval
 Boxes come from ``--weights W`` (the detector) or ``--gt-boxes`` (the labels); the
 camera pose from ``--handeye FILE`` (``calibration.load_handeye``; it describes the
 fixed workstation camera, so only images of that camera are used) or ``--gt-camera``
-(each image's labelled ``T_world_camera``).  Bad input: one line on stderr, exit 2.
+(each image's labelled ``T_world_camera``).  Bad input: one line on stderr, exit 2; a bug: its
+traceback, exit 1 (:mod:`common.cli`).
 """
 
 from __future__ import annotations
 
 import argparse
-import sys
+import dataclasses
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -27,9 +28,10 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
+from common.cli import Parser, positive_int, run
 from common.files import check_writable, write_json_atomic
+from dataset import Split, read_split
 from pose.config import RobustConfig, SupportConfig
-from pose.dataset import Split, load_split
 from pose.errors import PoseError
 from pose.estimate import METHODS
 from pose.evaluate import Tally, format_table, match_boxes, summarize
@@ -46,10 +48,22 @@ def _camera(args: argparse.Namespace, split: Split) -> tuple[np.ndarray | None, 
     from calibration import load_handeye
 
     T = load_handeye(args.handeye)
-    frames = tuple(f for f in split.frames if f.view == "workstation")
+    frames = tuple(f for f in split.images if f.view == "workstation")
     if not frames:
         raise PoseError(f"--handeye calibrates the workstation camera, but {split.root} has no workstation-view image")
-    return T, Split(split.root, split.name, frames, split.categories, split.depth_noise, split.seed), str(args.handeye)
+    return T, dataclasses.replace(split, images=frames), str(args.handeye)
+
+
+def pose_split(root: Path, name: str) -> Split:
+    """A split with what pose estimation and its evaluation need: images, cameras, depth and 6-D truth."""
+    split = read_split(root, name)
+    if not split.images:
+        raise PoseError(f"split {name!r} of {root} has no images")
+    for im in split.images:
+        im.require_camera()
+        for a in im.annotations:
+            a.require_pose()
+    return split
 
 
 def _config(args: argparse.Namespace) -> RobustConfig:
@@ -64,7 +78,7 @@ def _pictures(folder: Path, results: list[FrameResult], method: str) -> list[Pat
     rec = Recording(folder / "poses.rrd")
     for fr in results:
         poses, _ = fr.results[method]
-        truths = fr.frame.labels
+        truths = fr.frame.annotations
         matches: dict[int, int] = {}
         if truths:
             idx = match_boxes(
@@ -73,10 +87,10 @@ def _pictures(folder: Path, results: list[FrameResult], method: str) -> list[Pat
                 np.array([g.bbox_xyxy for g in truths]).reshape(-1, 4),
             )
             matches = {i: j for i, j in enumerate(idx) if j >= 0}
-        rgb = fr.frame.rgb()
-        img = draw_overlay(rgb, fr.frame.K, fr.T_base_camera, fr.detections, poses, truths, matches)
+        rgb, cam = fr.frame.rgb(), fr.frame.require_camera()
+        img = draw_overlay(rgb, cam.K, fr.T_base_camera, fr.detections, poses, truths, matches)
         out.append(write_overlay(folder / f"{fr.frame.image_id:06d}_{method}.png", img))
-        rec.log_image(rgb, fr.frame.depth().astype(np.float64), fr.frame.K, fr.T_base_camera, poses, truths)
+        rec.log_image(rgb, cam.depth().astype(np.float64), cam.K, fr.T_base_camera, poses, truths)
     out.append(rec.close())
     return out
 
@@ -85,7 +99,7 @@ def cmd_estimate(args: argparse.Namespace) -> int:
     out = check_writable(args.out, args.overwrite, "--out", file=True)
     if args.pictures is not None:
         check_writable(args.pictures, args.overwrite, "--pictures")
-    split = load_split(args.data, args.split)
+    split = pose_split(args.data, args.split)
     T, split, camera = _camera(args, split)
     detector = load_detector(args.weights) if args.weights else None
     poses_out: list[dict[str, Any]] = []
@@ -154,7 +168,7 @@ def evaluate_datasets(
     rows: list[dict[str, Any]] = []
     kept: dict[tuple[str, str], list[FrameResult]] = {}
     for data in datasets:
-        split = load_split(data, split_name)
+        split = pose_split(data, split_name)
         T = None
         if camera_args is not None:
             T, split, _ = _camera(camera_args, split)
@@ -167,7 +181,7 @@ def evaluate_datasets(
             frames: list[FrameResult] = []
             desc = f"pose eval {Path(data).name} {source}"
             for fr in tqdm(runner, total=n, desc=desc, unit="img", disable=not progress):
-                truth_boxes = np.array([g.bbox_xyxy for g in fr.frame.labels]).reshape(-1, 4)
+                truth_boxes = np.array([g.bbox_xyxy for g in fr.frame.annotations]).reshape(-1, 4)
                 if source == "truth":
                     idx = list(range(len(fr.detections)))
                 else:
@@ -179,14 +193,14 @@ def evaluate_datasets(
                 for m in methods:
                     spent[m] += fr.seconds.get(m, 0.0)
                     tl = tallies[m]
-                    tl.truths += len(fr.frame.labels)
+                    tl.truths += len(fr.frame.annotations)
                     tl.detections += len(fr.detections)
                     tl.unmatched += sum(1 for j in idx if j < 0)
                     poses, skipped = fr.results[m]
                     for p in poses:
                         j = idx[p.detection_index]
                         if j >= 0:
-                            tl.add(p, fr.frame.labels[j])
+                            tl.add(p, fr.frame.annotations[j])
                     for s in skipped:
                         tl.skip(s)
                 if len(frames) < 4:
@@ -244,15 +258,8 @@ def cmd_eval(args: argparse.Namespace) -> int:
     return 0
 
 
-def _positive(text: str) -> int:
-    v = int(text)
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text}")
-    return v
-
-
-def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m pose", description="Clamp poses from detections and depth.")
+def build_parser() -> Parser:
+    p = Parser(prog="python -m pose", description="Clamp poses from detections and depth.")
     sub = p.add_subparsers(dest="command", required=True)
 
     def common(s: argparse.ArgumentParser) -> None:
@@ -265,7 +272,7 @@ def build_parser() -> argparse.ArgumentParser:
         s.add_argument(
             "--table", choices=["known", "ransac"], default="known", help="support surfaces: workcell or RANSAC"
         )
-        s.add_argument("--limit", type=_positive, default=None, help="only the first N images")
+        s.add_argument("--limit", type=positive_int, default=None, help="only the first N images")
         s.add_argument("--pictures", type=Path, default=None, help="folder for PNG overlays and a rerun recording")
         s.add_argument("--overwrite", action="store_true", help="replace existing output")
         s.add_argument("--no-progress", dest="progress", action="store_false", help="no progress bar")
@@ -274,7 +281,7 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--data", type=Path, required=True, help="dataset folder (datagen output)")
     e.add_argument("--method", choices=METHODS, default="robust")
     e.add_argument("--out", type=Path, required=True, help="poses JSON file")
-    e.add_argument("--pictures-n", type=_positive, default=8, help="images drawn with --pictures")
+    e.add_argument("--pictures-n", type=positive_int, default=8, help="images drawn with --pictures")
     common(e)
 
     v = sub.add_parser("eval", help="error table against the labels -> stdout and JSON")
@@ -285,19 +292,22 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def run_command(args: argparse.Namespace) -> int:
+    """The command ``args`` name (``estimate`` needs exactly one source of boxes)."""
+    if args.command == "estimate":
+        if args.weights and args.gt_boxes:
+            raise PoseError("give either --weights (detector boxes) or --gt-boxes (labelled boxes), not both")
+        if not args.weights and not args.gt_boxes:
+            raise PoseError("give --weights W (detector boxes) or --gt-boxes (labelled boxes)")
+        return cmd_estimate(args)
+    return cmd_eval(args)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    try:
-        if args.command == "estimate":
-            if args.weights and args.gt_boxes:
-                raise PoseError("give either --weights (detector boxes) or --gt-boxes (labelled boxes), not both")
-            if not args.weights and not args.gt_boxes:
-                raise PoseError("give --weights W (detector boxes) or --gt-boxes (labelled boxes)")
-            return cmd_estimate(args)
-        return cmd_eval(args)
-    except (ValueError, OSError) as exc:  # PoseError and CalibrationError are ValueErrors
-        print(f"pose: error: {exc}", file=sys.stderr)
-        return 2
+    """Run the CLI; returns the exit status (see common.cli: 2 bad input, 1 a bug, 130 interrupted)."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    return run(f"{parser.prog} {args.command}", run_command, args)
 
 
 if __name__ == "__main__":

@@ -24,8 +24,8 @@ from typing import Any
 import numpy as np
 
 from common.types import FloatArray
+from dataset import Annotation
 from geometry.transforms import rotation_error_deg, wrap_angle, yaw_of
-from pose.dataset import GroundTruth
 from pose.records import ObjectPose, Skipped
 
 IOU_THRESHOLD = 0.5
@@ -77,9 +77,9 @@ class Tally:
     unmatched: int = 0  # boxes with no ground-truth clamp (false positives)
     skipped: Counter[str] = field(default_factory=Counter)
 
-    def add(self, pose: ObjectPose, truth: GroundTruth) -> None:
+    def add(self, pose: ObjectPose, truth: Annotation) -> None:
         """Record the errors of one pose against its clamp."""
-        T, G = pose.T_base_object, truth.T_base_object
+        T, G = pose.T_base_object, truth.require_pose()
         self.position.append(T[:3, 3] - G[:3, 3])
         if pose.has_yaw:
             e = np.abs(T[:2, 3] - G[:2, 3]) / np.maximum(pose.position_std[:2], 1e-12)

@@ -41,7 +41,7 @@ from __future__ import annotations
 import numpy as np
 
 from common.types import FloatArray
-from geometry.transforms import check_transform, transform_points, yaw_of
+from geometry.transforms import check_transform, frame_from_axes, transform_points, yaw_of
 from pose.clamp_model import clamp_model
 from pose.config import GraspConfig
 from pose.records import ObjectPose
@@ -58,10 +58,8 @@ HOME_TCP_YAW = yaw_of(robot.tcp_pose(robot.HOME_QPOS))
 
 def grasp_frame(yaw_across: FloatArray, position: FloatArray, reference_yaw: float) -> FloatArray:
     """``T_base_tcp`` (4, 4) pointing down at ``position`` (3,) with fingers closing along ``yaw_across`` (2,)."""
-    y = np.array([yaw_across[0], yaw_across[1], 0.0])
-    y /= np.linalg.norm(y)
-    z = np.array([0.0, 0.0, -1.0])
-    x = np.cross(y, z)
+    R = frame_from_axes(np.array([yaw_across[0], yaw_across[1], 0.0]), np.array([0.0, 0.0, -1.0]), "yz")
+    x, y, z = R[:, 0], R[:, 1], R[:, 2]
     # half-turn symmetry of the hand: keep the x heading nearest the reference
     if np.cos(np.arctan2(x[1], x[0]) - reference_yaw) < 0:
         x, y = -x, -y

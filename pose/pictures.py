@@ -25,9 +25,9 @@ from numpy.typing import NDArray
 from common.images import write_png_atomic
 from common.recording import log_camera_view, rerun_recording
 from common.types import FloatArray
-from geometry.camera import depth_to_points, project
+from dataset import Annotation
+from geometry.camera import depth_to_points, project, rescale_pixels
 from geometry.transforms import invert_transform, transform_points
-from pose.dataset import GroundTruth
 from pose.records import Detection, ObjectPose
 
 BOX_COLORS = {1: (255, 150, 0), 2: (0, 200, 255)}
@@ -60,7 +60,7 @@ def draw_overlay(
     T_base_camera: FloatArray,
     detections: Sequence[Detection],
     poses: Sequence[ObjectPose],
-    truths: Sequence[GroundTruth] = (),
+    truths: Sequence[Annotation] = (),
     matches: dict[int, int] | None = None,
 ) -> NDArray[np.uint8]:
     """The colour image (H, W, 3) with boxes, used pixels, estimated and true frames drawn.
@@ -73,7 +73,7 @@ def draw_overlay(
         x1, y1, x2, y2 = (int(round(v)) for v in det.bbox_xyxy)
         cv2.rectangle(img, (x1, y1), (x2, y2), BOX_COLORS.get(det.category_id, (255, 255, 255)), 1)
     for g in truths:
-        uv = _axes_px(g.T_base_object, K, T_camera_base)
+        uv = _axes_px(g.require_pose(), K, T_camera_base)
         if uv is not None:
             _draw_axes(img, uv, 1, [(255, 255, 255)] * 3)
     for pose in poses:
@@ -88,7 +88,7 @@ def draw_overlay(
             cv2.drawMarker(img, tuple(int(round(v)) for v in uv[0]), (255, 0, 255), cv2.MARKER_CROSS, 8, 2)
         if matches and pose.detection_index in matches and truths:
             g = truths[matches[pose.detection_index]]
-            err = 1000.0 * float(np.linalg.norm(pose.position - g.T_base_object[:3, 3]))
+            err = 1000.0 * float(np.linalg.norm(pose.position - g.require_pose()[:3, 3]))
             x1, y1 = (int(round(v)) for v in pose.bbox_xyxy[:2])
             cv2.putText(img, f"{err:.1f}mm", (x1, max(8, y1 - 3)), cv2.FONT_HERSHEY_SIMPLEX, 0.3, (255, 255, 255), 1)
     if not detections:
@@ -118,7 +118,7 @@ def _tile(
     K: FloatArray,
     T_camera_base: FloatArray,
     pose: ObjectPose | None,
-    truth: GroundTruth | None,
+    truth: Annotation | None,
 ) -> NDArray[np.uint8]:
     """A ``ZOOM``-times magnified window around ``centre`` (u, v) with the used pixels and frames drawn."""
     h, w = rgb.shape[:2]
@@ -130,8 +130,7 @@ def _tile(
     )
 
     def scaled(uv: FloatArray) -> FloatArray:
-        # pixel centres: u_big = ZOOM * (u - u0 + 1/2) - 1/2
-        return ZOOM * (uv - np.array([u0, v0]) + 0.5) - 0.5
+        return rescale_pixels(uv - np.array([u0, v0]), ZOOM)
 
     if pose is not None and pose.pixels is not None:
         for r, c in pose.pixels:
@@ -139,7 +138,7 @@ def _tile(
                 y, x = (r - v0) * ZOOM + ZOOM // 2, (c - u0) * ZOOM + ZOOM // 2
                 cv2.circle(big, (int(x), int(y)), 1, (255, 255, 0), -1)
     if truth is not None:
-        uv = _axes_px(truth.T_base_object, K, T_camera_base)
+        uv = _axes_px(truth.require_pose(), K, T_camera_base)
         if uv is not None:
             _draw_axes(big, scaled(uv), 1, [(255, 255, 255)] * 3)
     if pose is not None:
@@ -179,7 +178,7 @@ class Recording:
         K: FloatArray,
         T_base_camera: FloatArray,
         poses: Sequence[ObjectPose],
-        truths: Sequence[GroundTruth] = (),
+        truths: Sequence[Annotation] = (),
     ) -> None:
         """Log one image: camera, point cloud, used points, estimated and true frames."""
         rr, rec = self.rr, self.rec
@@ -201,7 +200,7 @@ class Recording:
             rec.log(f"world/estimated/{i}", rr.Transform3D(translation=To[:3, 3], mat3x3=To[:3, :3]))
             rec.log(f"world/estimated/{i}", rr.TransformAxes3D(0.03 if p.has_yaw else 0.01))
         for i, g in enumerate(truths):
-            Tg = g.T_base_object
+            Tg = g.require_pose()
             rec.log(f"world/truth/{i}", rr.Transform3D(translation=Tg[:3, 3], mat3x3=Tg[:3, :3]))
             rec.log(f"world/truth/{i}", rr.TransformAxes3D(0.02))
 

@@ -16,8 +16,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from common.types import FloatArray
+from dataset import ImageRecord, Split
 from pose.config import RobustConfig
-from pose.dataset import Frame, Split
 from pose.errors import PoseError
 from pose.estimate import estimate_detailed
 from pose.records import Detection, ObjectPose, Skipped
@@ -33,7 +33,7 @@ def load_detector(weights: str | Path) -> Any:
     if not path.is_file():
         raise PoseError(
             f"detector weights {path} not found (train them with `make train-detector`; "
-            "shipped weights live in assets/detector/)"
+            "the shipped ones are detector/weights/best.pt)"
         )
     try:
         return Detector.load(path)
@@ -41,9 +41,9 @@ def load_detector(weights: str | Path) -> Any:
         raise PoseError(f"cannot load detector weights {path}: {exc}") from None
 
 
-def truth_detections(frame: Frame, masks: bool = False) -> list[Detection]:
+def truth_detections(frame: ImageRecord, masks: bool = False) -> list[Detection]:
     """One detection per labelled clamp: its COCO box, score 1, its category (and visible mask)."""
-    return [Detection(g.bbox_xyxy, 1.0, g.category_id, g.mask() if masks else None) for g in frame.labels]
+    return [Detection(g.bbox_xyxy, 1.0, g.category_id, g.mask() if masks else None) for g in frame.annotations]
 
 
 def detector_detections(detector: Any, rgb: NDArray[np.uint8]) -> list[Detection]:
@@ -55,7 +55,7 @@ def detector_detections(detector: Any, rgb: NDArray[np.uint8]) -> list[Detection
 class FrameResult:
     """One image: the boxes and camera pose used and, per method, its poses and skipped detections."""
 
-    frame: Frame
+    frame: ImageRecord
     detections: list[Detection]
     results: dict[str, tuple[list[ObjectPose], list[Skipped]]]
     T_base_camera: FloatArray  # (4, 4)
@@ -75,9 +75,10 @@ def run_split(
     ``detector`` None: ground-truth boxes; ``T_base_camera`` None: each image's labelled
     ``T_world_camera`` (the world frame is the base frame), else that calibration for all.
     """
-    frames = split.frames if limit is None else split.frames[:limit]
+    frames = split.images if limit is None else split.images[:limit]
     for frame in frames:
-        depth = frame.depth()
+        cam = frame.require_camera()
+        depth = cam.depth()
         if detector is None:
             dets = truth_detections(frame)
             size = (frame.width, frame.height)
@@ -85,10 +86,10 @@ def run_split(
             rgb = frame.rgb()
             dets = detector_detections(detector, rgb)
             size = (rgb.shape[1], rgb.shape[0])
-        T = frame.T_base_camera if T_base_camera is None else T_base_camera
+        T = cam.T_base_camera if T_base_camera is None else T_base_camera
         results, seconds = {}, {}
         for m in methods:
             t0 = time.perf_counter()
-            results[m] = estimate_detailed(dets, depth, frame.K, T, m, config, image_size=size)
+            results[m] = estimate_detailed(dets, depth, cam.K, T, m, config, image_size=size)
             seconds[m] = time.perf_counter() - t0
         yield FrameResult(frame, dets, results, np.asarray(T, dtype=np.float64), seconds)

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from common.types import BoolArray, FloatArray
-from geometry.transforms import rotation_about_axis
+from geometry.transforms import frame_from_axes, rotation_between
 from pose.config import SupportConfig
 from sim import workcell as wc
 
@@ -43,12 +43,12 @@ class Plane:
         equals yaw in the base frame.
         """
         z = self.normal
-        x = np.array([1.0, 0.0, 0.0]) - z[0] * z
-        if np.linalg.norm(x) < 1e-6:  # normal along base x: not a support plane, but stay defined
-            x = np.array([0.0, 1.0, 0.0]) - z[1] * z
-        x /= np.linalg.norm(x)
+        try:
+            R = frame_from_axes(z, [1.0, 0.0, 0.0], "zx", tol=1e-6)
+        except ValueError:  # normal along base x: not a support plane, but stay defined
+            R = frame_from_axes(z, [0.0, 1.0, 0.0], "zx")
         T = np.eye(4)
-        T[:3, 0], T[:3, 1], T[:3, 2] = x, np.cross(z, x), z
+        T[:3, :3] = R
         T[:3, 3] = near - self.height(near[None])[0] * z
         return T
 
@@ -149,9 +149,7 @@ def levelling(plane: Plane) -> FloatArray:
     then the plane is shifted along z; ``p_level = T_level_base p_base``.
     """
     n = plane.normal
-    axis = np.cross(n, [0.0, 0.0, 1.0])
-    s, c = float(np.linalg.norm(axis)), float(n[2])
-    R = np.eye(3) if s < 1e-12 else rotation_about_axis(axis / s, float(np.arctan2(s, c)))
+    R = rotation_between(n, [0.0, 0.0, 1.0])
     T = np.eye(4)
     T[:3, :3] = R
     # a point on the plane, p0 = offset * n, must land at z = TABLE_TOP_Z

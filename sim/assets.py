@@ -3,7 +3,8 @@
 Every mesh is expressed in its object frame and built from a shape name and a
 size tuple, so that any renderer can rebuild exactly the same geometry from a
 scene description (:mod:`sim.sampling`).  Textures are generated once per
-machine into ``assets/generated/textures`` (PNG) and reused.
+machine into a cache directory (PNG, :func:`cache_dir`) and reused: not the
+package's directory, which may be read-only once installed, nor the working one.
 
 Object frames
 -------------
@@ -23,6 +24,7 @@ Object frames
 from __future__ import annotations
 
 import functools
+import os
 from pathlib import Path
 
 import cv2
@@ -30,11 +32,12 @@ import numpy as np
 import shapely.geometry as sg
 import trimesh
 
+from common.files import write_bytes_atomic
 from common.images import write_png_atomic
 from sim import workcell as wc
 
-ASSET_DIR = Path(__file__).resolve().parents[1] / "assets"
-GENERATED_DIR = ASSET_DIR / "generated"
+TEXTURE_CACHE = "textures-v1"
+"""Cache subdirectory of the textures; a new name when the texture generators change (stale PNGs are never read)."""
 TEXTURE_VARIANTS = 6
 """Number of procedural wood textures; a scene picks one and tints it."""
 TEXTURE_SIZE = 512
@@ -206,16 +209,29 @@ def brushed_metal_texture(size: int = TEXTURE_SIZE) -> np.ndarray:
     return np.clip(np.repeat(img[..., None], 3, -1), 0, 255).astype(np.uint8)
 
 
+def cache_dir() -> Path:
+    """Where generated files are kept: ``$TIDYBOT_CACHE``, else ``$XDG_CACHE_HOME/tidybot`` (``~/.cache/tidybot``)."""
+    if os.environ.get("TIDYBOT_CACHE"):
+        return Path(os.environ["TIDYBOT_CACHE"]).expanduser()
+    xdg = os.environ.get("XDG_CACHE_HOME", "")
+    # the XDG base directory specification ignores a relative XDG_CACHE_HOME
+    return (Path(xdg) if os.path.isabs(xdg) else Path.home() / ".cache") / "tidybot"
+
+
 def texture_path(name: str) -> Path:
     """Path of a generated texture PNG (``wood_<k>`` or ``metal``), creating it on first use."""
-    path = GENERATED_DIR / "textures" / f"{name}.png"
+    path = cache_dir() / TEXTURE_CACHE / f"{name}.png"
     if not path.exists():
         if name.startswith("wood_"):
-            write_png_atomic(path, wood_texture(int(name.split("_")[1])))
+            image = wood_texture(int(name.split("_")[1]))
         elif name == "metal":
-            write_png_atomic(path, brushed_metal_texture())
+            image = brushed_metal_texture()
         else:
             raise ValueError(f"unknown texture {name!r}; expected wood_<0..{TEXTURE_VARIANTS - 1}> or metal")
+        try:
+            write_png_atomic(path, image)
+        except OSError as exc:  # not writable, or a file where a folder should be
+            raise OSError(f"texture cache: {exc}; set TIDYBOT_CACHE to a writable folder") from None
     return path
 
 
@@ -227,8 +243,8 @@ def load_texture(name: str) -> np.ndarray:
     return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
 
 
-def export_assets(out_dir: Path = GENERATED_DIR) -> list[Path]:
-    """Write the clamp, rail and bin meshes (OBJ) and all textures (PNG) for inspection or other tools."""
+def export_assets(out_dir: Path) -> list[Path]:
+    """Write the clamp, rail and bin meshes (``out_dir/meshes``, OBJ) and all textures (``out_dir/textures``, PNG)."""
     written = []
     mesh_dir = out_dir / "meshes"
     mesh_dir.mkdir(parents=True, exist_ok=True)
@@ -240,7 +256,8 @@ def export_assets(out_dir: Path = GENERATED_DIR) -> list[Path]:
         path = mesh_dir / f"{name}.obj"
         mesh_for(shape, size).export(str(path))
         written.append(path)
-    for k in range(TEXTURE_VARIANTS):
-        written.append(texture_path(f"wood_{k}"))
-    written.append(texture_path("metal"))
+    for name in [*(f"wood_{k}" for k in range(TEXTURE_VARIANTS)), "metal"]:
+        path = out_dir / "textures" / f"{name}.png"
+        write_bytes_atomic(path, texture_path(name).read_bytes())
+        written.append(path)
     return written

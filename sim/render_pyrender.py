@@ -33,8 +33,9 @@ from typing import Any
 
 import numpy as np
 
-from geometry.camera import T_OPENCV_OPENGL
-from geometry.transforms import transform_from
+from common.errors import SetupError
+from geometry.camera import T_OPENCV_OPENGL, intrinsics_edge_from_centre
+from geometry.transforms import frame_from_axes, transform_from
 from sim import assets, robot
 from sim.records import Lighting, Material, SceneSpec, View
 from sim.render_sapien import Frame
@@ -47,8 +48,8 @@ ROBOT_SEG = 0xFFFFFE
 """Segmentation colour of the robot (24-bit); objects use ``index + 1``."""
 
 
-class PyrenderUnavailable(RuntimeError):
-    """pyrender could not create an OpenGL context."""
+class PyrenderUnavailable(SetupError):
+    """pyrender could not create an OpenGL context (a CLI reports it in one line, exit status 2)."""
 
 
 def configure_egl() -> None:
@@ -95,11 +96,8 @@ def add_lighting(scene: Any, lighting: Lighting) -> None:
     import pyrender
 
     d = -np.asarray(lighting.sun_direction, dtype=np.float64)
-    d /= np.linalg.norm(d)
-    helper = np.array([1.0, 0.0, 0.0]) if abs(d[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    x = np.cross(helper, d)
-    x /= np.linalg.norm(x)
-    pose = transform_from(np.stack([x, np.cross(d, x), d], axis=1), [0.0, 0.0, 0.0])
+    helper = np.array([1.0, 0.0, 0.0]) if abs(d[0]) / np.linalg.norm(d) < 0.9 else np.array([0.0, 1.0, 0.0])
+    pose = transform_from(frame_from_axes(d, helper, "zy"), [0.0, 0.0, 0.0])
     color = np.asarray(lighting.sun_color)
     scene.add(pyrender.DirectionalLight(color=color / max(color.max(), 1e-6), intensity=float(color.max())), pose=pose)
     for pos, col in lighting.points:
@@ -155,14 +153,12 @@ class PyrenderRenderer:
                 f"view size {view.width}x{view.height} differs from the renderer's "
                 f"{self.model.width}x{self.model.height}"
             )
-        K = view.K
+        Ke = intrinsics_edge_from_centre(view.K)  # pyrender's principal point is in pixel-edge coordinates
         pose = np.asarray(view.T_world_camera) @ T_OPENCV_OPENGL
         near, far = self.model.near, self.model.far
         dx, dy = DEPTH_SAMPLE_OFFSET
-        cam = pyrender.IntrinsicsCamera(K[0, 0], K[1, 1], K[0, 2] + 0.5, K[1, 2] + 0.5, znear=near, zfar=far)
-        depth_cam = pyrender.IntrinsicsCamera(
-            K[0, 0], K[1, 1], K[0, 2] + 0.5 + dx, K[1, 2] + 0.5 + dy, znear=near, zfar=far
-        )
+        cam = pyrender.IntrinsicsCamera(Ke[0, 0], Ke[1, 1], Ke[0, 2], Ke[1, 2], znear=near, zfar=far)
+        depth_cam = pyrender.IntrinsicsCamera(Ke[0, 0], Ke[1, 1], Ke[0, 2] + dx, Ke[1, 2] + dy, znear=near, zfar=far)
         node = scene.add(cam, pose=pose)
         try:
             color, _ = self._renderer.render(scene)

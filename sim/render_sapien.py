@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from geometry.camera import intrinsics_edge_from_centre
 from sim import assets, robot
 from sim.records import Lighting, ObjectSpec, SceneSpec, View
 from sim.vulkan import configure_vulkan
@@ -45,8 +46,9 @@ def set_camera_view(camera: Any, K: np.ndarray, T_world_camera: np.ndarray, near
     """Give a SAPIEN camera OpenCV intrinsics ``K`` (3, 3) and pose ``T_world_camera`` (4, 4)."""
     import sapien
 
+    Ke = intrinsics_edge_from_centre(K)
     camera.set_perspective_parameters(
-        near, far, float(K[0, 0]), float(K[1, 1]), float(K[0, 2]) + 0.5, float(K[1, 2]) + 0.5, float(K[0, 1])
+        near, far, float(Ke[0, 0]), float(Ke[1, 1]), float(Ke[0, 2]), float(Ke[1, 2]), float(Ke[0, 1])
     )
     camera.set_entity_pose(sapien.Pose(np.asarray(T_world_camera, np.float64) @ T_CAMERA_ENTITY))
 

@@ -25,9 +25,8 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
-from geometry.transforms import rotation_about_axis, transform_from
+from geometry.transforms import matrix_from_rpy, rotation_about_axis, transform_from
 
 ARM_JOINTS = 7
 """Number of arm joints (the two finger joints follow)."""
@@ -88,7 +87,7 @@ def _origin(elem: ET.Element | None) -> np.ndarray:
     xyz = [float(v) for v in elem.get("xyz", "0 0 0").split()]
     rpy = [float(v) for v in elem.get("rpy", "0 0 0").split()]
     # URDF rpy: fixed-axis roll about x, then pitch about y, then yaw about z
-    return transform_from(Rotation.from_euler("xyz", rpy).as_matrix(), xyz)
+    return transform_from(matrix_from_rpy(rpy), xyz)
 
 
 @functools.lru_cache(maxsize=1)

@@ -13,11 +13,13 @@ import glob
 import os
 from pathlib import Path
 
+from common.errors import SetupError
+
 ICD_DIRS = ("/usr/share/vulkan/icd.d", "/etc/vulkan/icd.d", "/usr/local/share/vulkan/icd.d")
 
 
-class RenderDeviceError(RuntimeError):
-    """SAPIEN could not find or use a Vulkan rendering device."""
+class RenderDeviceError(SetupError):
+    """SAPIEN could not find or use a Vulkan rendering device (a CLI reports it in one line, exit status 2)."""
 
 
 def has_nvidia_gpu() -> bool:

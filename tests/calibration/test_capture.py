@@ -27,7 +27,7 @@ def test_rendered_corners_match_the_projection_to_sub_pixel(sim_capture: SimCapt
     np.testing.assert_allclose(K, sim_capture.config.camera.K())
     errs = []
     for img, T_bg in zip(cap.images, cap.T_base_gripper):
-        found = detect_corners(cv2.cvtColor(img, cv2.COLOR_RGB2BGR), board)
+        found = detect_corners(img, board)
         assert found is not None
         uv = project(transform_points(invert_transform(X) @ T_bg @ Y, board.object_points()), K)
         errs.append(np.linalg.norm(found - uv, axis=1))
@@ -75,7 +75,7 @@ def test_noise_and_blur_keep_the_board_detectable(sim_capture: SimCapture) -> No
     cfg = CaptureConfig(n_poses=2, seed=11, noise_std=4.0, blur_sigma=0.8)
     cap = simulate(cfg, scene=sim_capture.scene, progress=False)
     for img in cap.images:
-        assert detect_corners(cv2.cvtColor(img, cv2.COLOR_RGB2BGR), cfg.board) is not None
+        assert detect_corners(img, cfg.board) is not None
 
 
 def test_capture_sim_cli_writes_atomically_and_refuses_to_overwrite(

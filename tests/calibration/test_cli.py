@@ -18,19 +18,23 @@ from calibration.corners import list_images
 from calibration.handeye import ALL_METHODS, consistency
 from calibration.io import load_robot_poses, write_json
 from calibration.pipeline import detect_all
-from geometry.transforms import invert_transform, rotation_error_deg
+from geometry.transforms import invert_transform, transform_error
 from tests.calibration.conftest import N_POSES, SimCapture
 
 
 def errors(T: np.ndarray, truth: np.ndarray) -> tuple[float, float]:
-    return rotation_error_deg(T[:3, :3], truth[:3, :3]), 1000.0 * float(np.linalg.norm(T[:3, 3] - truth[:3, 3]))
+    return transform_error(T, truth)
 
 
 def bad_input(args: list[str], capsys: pytest.CaptureFixture[str]) -> str:
-    """Run the CLI, expect exit status 2 and return its single error line."""
-    assert main([*args, "--quiet"]) == 2
+    """Run the CLI, expect exit status 2 (returned, or argparse's exit) and return its single error line."""
+    try:
+        code = main([*args, "--quiet"])
+    except SystemExit as exc:
+        code = exc.code  # type: ignore[assignment]
+    assert code == 2
     err = capsys.readouterr().err.strip()
-    assert err.startswith("calibration: error: ") and "\n" not in err, err
+    assert err.startswith(f"python -m calibration {args[0]}: error: ") and "\n" not in err, err
     return err
 
 
@@ -237,6 +241,29 @@ def test_existing_outputs_are_not_overwritten(calibrated: dict[str, Path], capsy
     err = bad_input(["intrinsics", "--images", "/nonexistent", "--out", str(calibrated["camera"])], capsys)
     assert "already exists" in err and "--overwrite" in err
     assert calibrated["camera"].read_bytes() == before
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["capture-sim", "--poses", "0"], "argument --poses: expected an integer >= 1, got '0'"),
+        (["capture-sim", "--supersample", "0"], "argument --supersample: expected an integer >= 1, got '0'"),
+        (["capture-sim", "--noise", "-1"], "argument --noise: expected a number >= 0, got '-1'"),
+        (["capture-sim", "--seed", "-3"], "argument --seed: expected an integer >= 0, got '-3'"),
+        (["intrinsics", "--images", "x", "--square", "0"], "argument --square: expected a number > 0, got '0'"),
+        (
+            ["intrinsics", "--images", "x", "--outlier-factor", "nan"],
+            "argument --outlier-factor: expected a number > 0",
+        ),
+        (["handeye", "--samples", "x.json", "--reject-sigma", "-1"], "argument --reject-sigma: expected a number >= 0"),
+    ],
+)
+def test_a_bad_number_is_refused_before_any_work(
+    args: list[str], message: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    err = bad_input([*args, "--out", str(tmp_path / "o")], capsys)
+    assert message in err and err.endswith(" (see --help)")
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_handeye_argument_errors(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

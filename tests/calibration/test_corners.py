@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 
 from calibration.board import Chessboard
-from calibration.corners import DetectorConfig, canonical_order, detect_corners, list_images, read_image
+from calibration.corners import DetectorConfig, canonical_order, detect_corners, list_images
 from calibration.errors import CalibrationError
+from common.images import UnreadableImage, read_rgb
 
 BOARD = Chessboard(9, 6, 0.03)
 PX = 24  # pixels per square in the flat drawing
@@ -93,8 +94,8 @@ def test_list_images_and_read_image_errors(tmp_path: Path) -> None:
     bad.write_bytes(b"not a png")
     (tmp_path / "notes.txt").write_text("ignored")
     assert list_images(tmp_path) == [bad]
-    with pytest.raises(CalibrationError, match="cannot read image"):
-        read_image(bad)
+    with pytest.raises(UnreadableImage, match="cannot read image"):
+        read_rgb(bad)
 
 
 def test_a_photograph_like_image_is_handled() -> None:
@@ -109,6 +110,6 @@ def test_a_photograph_like_image_is_handled() -> None:
     photo = np.clip(photo, 0, 255).astype(np.uint8)
     ok, jpg = cv2.imencode(".jpg", cv2.cvtColor(photo, cv2.COLOR_GRAY2BGR), [cv2.IMWRITE_JPEG_QUALITY, 80])
     assert ok
-    found = detect_corners(cv2.imdecode(jpg, cv2.IMREAD_COLOR), BOARD)
+    found = detect_corners(cv2.cvtColor(cv2.imdecode(jpg, cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB), BOARD)
     assert found is not None
     assert np.linalg.norm(found - truth, axis=1).mean() < 0.5  # half a pixel at 8 MP

@@ -14,7 +14,7 @@ from calibration.errors import CalibrationError
 from calibration.handeye import calibrate_hand_eye
 from calibration.io import load_handeye, load_samples
 from calibration.pipeline import run_handeye_samples
-from geometry.transforms import invert_transform, rotation_error_deg, transform_from
+from geometry.transforms import invert_transform, transform_error, transform_from
 from tests.conftest import shared_data
 
 # published with the data: translation (m) and Eigen's R.eulerAngles(0, 1, 2) = R = Rx(a) Ry(b) Rz(c) (rad)
@@ -27,7 +27,7 @@ def samples() -> Path:
 
 
 def within_reference(T: np.ndarray) -> tuple[float, float]:
-    return rotation_error_deg(T[:3, :3], REFERENCE[:3, :3]), 1000.0 * float(np.linalg.norm(T[:3, 3] - REFERENCE[:3, 3]))
+    return transform_error(T, REFERENCE)
 
 
 def test_moveit_samples_reproduce_the_reference(samples: Path) -> None:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
 
@@ -35,3 +36,15 @@ def test_unreadable_files(tmp_path: Path) -> None:
     write_png_atomic(tmp_path / "rgb.png", np.zeros((2, 2, 3), np.uint8))
     with pytest.raises(UnreadableImage, match="uint16 depth PNG"):
         read_depth_png(tmp_path / "rgb.png")
+
+
+def test_read_rgb_converts_rgba_and_16_bit(tmp_path: Path) -> None:
+    bgra = np.zeros((10, 12, 4), np.uint8)
+    bgra[..., 2] = 200  # red in OpenCV's BGR order
+    bgra[..., 3] = 255
+    cv2.imwrite(str(tmp_path / "a.png"), bgra)
+    out = read_rgb(tmp_path / "a.png")
+    assert out.shape == (10, 12, 3) and (out[..., 0] == 200).all() and (out[..., 1:] == 0).all()
+    cv2.imwrite(str(tmp_path / "w.png"), np.full((10, 12), 40000, np.uint16))
+    out = read_rgb(tmp_path / "w.png")
+    assert out.dtype == np.uint8 and out.shape == (10, 12, 3) and (out == 40000 >> 8).all()

@@ -20,28 +20,37 @@ def run(capsys: pytest.CaptureFixture[str], *args: str) -> tuple[int, str]:
 @pytest.mark.parametrize(
     ("args", "message"),
     [
-        (["--scenes", "0"], "--scenes must be >= 1"),
-        (["--views", "-2"], "--views must be >= 1"),
-        (["--width", "8"], "image size must be 16..4096"),
-        (["--workers", "0"], "--workers must be >= 1"),
-        (["--splits", "0.5,-0.1,0.6"], "--splits must be three non-negative fractions"),
+        (["--scenes", "0"], "argument --scenes: expected an integer >= 1, got '0'"),
+        (["--views", "-2"], "argument --views: expected an integer >= 1, got '-2'"),
+        (["--width", "8"], "argument --width: expected an integer in 16..4096, got '8'"),
+        (["--height", "5000"], "argument --height: expected an integer in 16..4096, got '5000'"),
+        (["--workers", "0"], "argument --workers: expected an integer >= 1, got '0'"),
+        (["--seed", "-1"], "argument --seed: expected an integer >= 0, got '-1'"),
+        (["--splits", "0.5,-0.1,0.6"], "argument --splits: expected 3 comma-separated fractions in [0, 1]"),
+        (["--splits", "0.5,0.5"], "argument --splits: expected 3 comma-separated fractions in [0, 1]"),
+        (["--splits", "0.8,0.1,0.2"], "that sum to 1 (like 0.8,0.1,0.1), got '0.8,0.1,0.2' (sum 1.1)"),
+        (["--renderer", "blender"], "argument --renderer: invalid choice: 'blender'"),
     ],
 )
-def test_impossible_numbers_are_refused(
+def test_impossible_numbers_are_refused_before_any_work(
     capsys: pytest.CaptureFixture[str], tmp_path: Path, args: list[str], message: str
 ) -> None:
-    code, err = run(capsys, "--out", str(tmp_path / "o"), *args)
-    assert code == 2
+    with pytest.raises(SystemExit) as exc:
+        main(["--out", str(tmp_path / "o"), *args])
+    err = capsys.readouterr().err.strip()
+    assert exc.value.code == 2
+    assert err.startswith("python -m datagen: error: ") and err.endswith(" (see --help)")
     assert message in err
     assert len(err.splitlines()) == 1
     assert not (tmp_path / "o").exists()
 
 
-def test_malformed_splits_are_refused_by_argparse(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+def test_show_refuses_a_bad_count(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
     with pytest.raises(SystemExit) as exc:
-        main(["--out", str(tmp_path), "--splits", "0.5,0.5"])
+        main(["show", str(tmp_path), "--n", "0"])
     assert exc.value.code == 2
-    assert "three comma-separated fractions" in capsys.readouterr().err
+    err = capsys.readouterr().err.strip()
+    assert err == "python -m datagen show: error: argument --n: expected an integer >= 1, got '0' (see --help)"
 
 
 @pytest.mark.skipif(os.geteuid() == 0, reason="root can write anywhere")

@@ -16,7 +16,7 @@ import pytest
 
 from datagen.__main__ import main
 from datagen.config import SPLIT_NAMES
-from datagen.generate import DatasetError, generate, run_local
+from datagen.generate import DatagenError, generate, run_local
 from datagen.scaleout import check_address, ray_executor
 
 from .conftest import SMALL
@@ -36,7 +36,7 @@ def test_ray_gives_the_same_labels_and_images_as_the_local_pool(small_dataset: P
 
 @pytest.mark.parametrize("address", ["nonsense", "host:notaport", "ray://:10001"])
 def test_malformed_addresses_are_refused(address: str) -> None:
-    with pytest.raises(DatasetError, match="is not local, auto, HOST:PORT"):
+    with pytest.raises(DatagenError, match="is not local, auto, HOST:PORT"):
         check_address(address)
 
 
@@ -52,9 +52,12 @@ def test_an_unreachable_cluster_is_a_one_line_error_with_status_2(
 
 
 def test_an_unknown_renderer_is_refused(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
-    code = main(["--out", str(tmp_path / "o"), "--scenes", "1", "--renderer", "blender"])
-    assert code == 2
-    assert "--renderer 'blender' is not available" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exc:
+        main(["--out", str(tmp_path / "o"), "--scenes", "1", "--renderer", "blender"])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert "argument --renderer: invalid choice: 'blender' (choose from 'sapien', 'pyrender')" in err
+    assert not (tmp_path / "o").exists()
 
 
 def labels_and_images(out: Path) -> tuple[list[dict], dict[str, bytes]]:

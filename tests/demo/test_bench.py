@@ -146,10 +146,12 @@ def test_a_killed_bench_resumes_where_it_stopped(pool_bench: Path, tmp_path: Pat
 @pytest.mark.parametrize(
     ("args", "message"),
     [
-        (["--episodes", "0"], "--episodes must be >= 1"),
-        (["--bin-side", "up"], "--bin-side must be one of right, left, random"),
-        (["--planner", "rrt"], "--planner must be one of via, vanilla"),
-        (["--clamps", "3-1"], "--clamps must satisfy"),
+        (["--episodes", "0"], "argument --episodes: expected an integer >= 1, got '0' (see --help)"),
+        (["--workers", "0"], "argument --workers: expected an integer >= 1, got '0' (see --help)"),
+        (["--bin-side", "up"], "argument --bin-side: invalid choice: 'up' (choose from 'right', 'left', 'random')"),
+        (["--planner", "rrt"], "argument --planner: invalid choice: 'rrt' (choose from 'via', 'vanilla')"),
+        (["--clamps", "3-1"], "argument --clamps: expected MIN-MAX with 1 <= MIN <= MAX <= 12 (like 5-7), got '3-1'"),
+        (["--calibration-poses", "2"], "argument --calibration-poses: expected an integer >= 4, got '2'"),
         (["--ray", "nonsense"], "is not local, auto, HOST:PORT"),
         (["--ray", "127.0.0.1:1"], "cannot reach a Ray cluster"),
     ],
@@ -157,9 +159,13 @@ def test_a_killed_bench_resumes_where_it_stopped(pool_bench: Path, tmp_path: Pat
 def test_bad_bench_arguments_are_one_line_errors(
     capsys: pytest.CaptureFixture[str], tmp_path: Path, args: list[str], message: str
 ) -> None:
-    assert main(["bench", "--out", str(tmp_path / "b"), *args]) == 2
+    try:
+        code = main(["bench", "--out", str(tmp_path / "b"), *args])
+    except SystemExit as exc:  # argparse refuses a value while parsing
+        code = exc.code  # type: ignore[assignment]
     err = capsys.readouterr().err.strip()
-    assert message in err and len(err.splitlines()) == 1
+    assert code == 2
+    assert err.startswith("python -m demo bench: error: ") and message in err and len(err.splitlines()) == 1
     assert not (tmp_path / "b").exists()
 
 

@@ -50,8 +50,8 @@ def test_skills_taught_with_the_bin_on_the_right_serve_a_bin_on_the_left(tmp_pat
     placed = [a for a in report.attempts if a.outcome == "placed"]
     assert placed, [(a.outcome, a.detail[:200]) for a in report.attempts]
     for frame in cleanup.frames:
-        if "place" in frame["plans"]:
-            assert frame["plans"]["place"][-1][1] > 0.4  # the carry ended over the bin on the left
+        if "place" in frame.plans:
+            assert frame.plans["place"][-1][1] > 0.4  # the carry ended over the bin on the left
 
 
 def test_the_demo_scene_keeps_the_bin_and_every_clamp_within_reach() -> None:
@@ -63,14 +63,24 @@ def test_the_demo_scene_keeps_the_bin_and_every_clamp_within_reach() -> None:
     assert len(radius) >= cfg.min_clamps and max(radius.values()) < cfg.reach
 
 
-@pytest.mark.parametrize(("args", "message"), [(["--clamps", "3-1"], "--clamps must"), (["--clamps", "x"], "MIN-MAX")])
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--clamps", "3-1"], "argument --clamps: expected MIN-MAX with 1 <= MIN <= MAX <= 12 (like 5-7), got '3-1'"),
+        (["--clamps", "x"], "argument --clamps: expected MIN-MAX with 1 <= MIN <= MAX <= 12 (like 5-7), got 'x'"),
+        (["--calibration-poses", "3"], "argument --calibration-poses: expected an integer >= 4, got '3'"),
+        (["--max-attempts", "-1"], "argument --max-attempts: expected an integer >= 0, got '-1'"),
+        (["--seed", "-1"], "argument --seed: expected an integer >= 0, got '-1'"),
+    ],
+)
 def test_bad_arguments_are_one_line_errors(capsys: pytest.CaptureFixture[str], args: list[str], message: str) -> None:
-    assert main(args) == 2
-    err = capsys.readouterr().err.strip()
-    assert message in err and len(err.splitlines()) == 1
+    with pytest.raises(SystemExit) as exc:
+        main(args)
+    assert exc.value.code == 2
+    assert capsys.readouterr().err.strip().splitlines() == [f"python -m demo: error: {message} (see --help)"]
 
 
 def test_missing_weights_are_refused(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
     assert main(["--weights", str(tmp_path / "none.pt"), "--out", str(tmp_path / "o")]) == 2
-    assert "does not exist" in capsys.readouterr().err
+    assert capsys.readouterr().err == f"python -m demo: error: --weights {tmp_path / 'none.pt'} does not exist\n"
     assert not (tmp_path / "o").exists()

@@ -8,6 +8,7 @@ from pathlib import Path
 import pytest
 import torch
 
+from dataset import read_split
 from detector.config import AugmentConfig, TrainConfig
 from detector.toyset import write_toyset
 from detector.train import Configs, run_training
@@ -58,5 +59,5 @@ def overfit_run(tmp_path_factory: pytest.TempPathFactory) -> dict[str, object]:
         train=TrainConfig(epochs=50, batch=4, imgsz=(320, 256), lr=0.01, workers=0, threads=1, val_every=10),
         augment=NO_AUGMENT,
     )
-    result = run_training(data, root / "run", configs, progress=False, val_split="train")
+    result = run_training(read_split(data, "train"), read_split(data, "train"), root / "run", configs, progress=False)
     return {"data": data, "run": root / "run", "result": result}

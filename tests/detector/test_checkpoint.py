@@ -6,10 +6,10 @@ from pathlib import Path
 import pytest
 import torch
 
+from dataset import Category
 from detector.__main__ import main
 from detector.checkpoint import load_checkpoint, make_checkpoint, net_from_checkpoint
 from detector.config import DetectorError, ModelConfig, PostprocessConfig
-from detector.data import Category
 from detector.inference import Detector
 from detector.model import YoloNet
 

@@ -9,8 +9,8 @@ import cv2
 import numpy as np
 import pytest
 
+from common.images import read_rgb
 from detector.__main__ import main
-from detector.data import read_image
 from detector.inference import Detector
 
 REPO = Path(__file__).resolve().parents[2]
@@ -30,10 +30,6 @@ def test_usage_errors_are_one_line_with_status_2(toy_data: Path, tmp_path: Path,
         capsys, main(["train", "--data", str(tmp_path / "no"), "--out", str(tmp_path / "r")])
     )
     msg = one_line_error(
-        capsys, main(["train", "--data", str(toy_data), "--out", str(tmp_path / "r"), "--imgsz", "64x4x"])
-    )
-    assert "--imgsz" in msg
-    msg = one_line_error(
         capsys, main(["train", "--data", str(toy_data), "--out", str(tmp_path / "r"), "--set", "model.depth=3"])
     )
     assert "unknown setting 'depth'" in msg
@@ -45,6 +41,31 @@ def test_usage_errors_are_one_line_with_status_2(toy_data: Path, tmp_path: Path,
     assert "does not exist" in one_line_error(
         capsys, main(["export", "--weights", str(tmp_path / "w.pt"), "--out", str(tmp_path / "m.onnx")])
     )
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["train", "--epochs", "0"], "train: error: argument --epochs: expected an integer >= 1, got '0'"),
+        (["train", "--batch", "-4"], "train: error: argument --batch: expected an integer >= 1, got '-4'"),
+        (["train", "--workers", "-1"], "train: error: argument --workers: expected an integer >= 0, got '-1'"),
+        (["train", "--imgsz", "64x4x"], "train: error: argument --imgsz: expected WIDTHxHEIGHT or SIZE in pixels"),
+        (["train", "--imgsz", "16"], "train: error: argument --imgsz: expected WIDTHxHEIGHT or SIZE in pixels"),
+        (["eval", "--batch", "0"], "eval: error: argument --batch: expected an integer >= 1, got '0'"),
+        (["predict", "--conf", "1.5"], "predict: error: argument --conf: expected a number in [0, 1], got '1.5'"),
+        (["predict", "--iou", "nan"], "predict: error: argument --iou: expected a number in [0, 1], got 'nan'"),
+        (["export", "--opset", "99"], "export: error: argument --opset: expected an integer in 7..23, got '99'"),
+    ],
+)
+def test_a_bad_number_is_refused_while_parsing(argv: list[str], message: str, tmp_path: Path, capsys) -> None:
+    paths = ["--data", str(tmp_path), "--out", str(tmp_path / "r")] if argv[0] == "train" else []
+    paths += ["--weights", str(tmp_path / "w.pt"), "--out", str(tmp_path / "m.onnx")] if argv[0] == "export" else []
+    paths += ["--weights", str(tmp_path / "w.pt"), "--data", str(tmp_path)] if argv[0] == "eval" else []
+    with pytest.raises(SystemExit) as exc:
+        main([*argv, *paths])
+    line = one_line_error(capsys, exc.value.code)
+    assert line.startswith("python -m detector ") and message in line and line.endswith(" (see --help)")
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_train_cli_runs_and_refuses_to_clobber(toy_data: Path, tmp_path: Path, capsys) -> None:
@@ -93,7 +114,7 @@ def test_predict_images_prints_draws_and_matches_the_api(overfit_run: dict, tmp_
     assert code == 0 and "1 of 4 images skipped" in err
     lines = [ln.split("\t") for ln in out.strip().splitlines()]
     det = Detector.load(weights)
-    expected = det.detect(read_image(images[0]))
+    expected = det.detect(read_rgb(images[0]))
     mine = [ln for ln in lines if ln[0] == str(images[0])]
     assert len(mine) == len(expected) > 0
     for ln, (box, score, cid) in zip(mine, expected):

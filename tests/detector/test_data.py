@@ -1,16 +1,15 @@
 from __future__ import annotations
 
 import json
-import logging
 import shutil
 from pathlib import Path
 
 import cv2
 import numpy as np
-import pytest
 
-from detector.config import AugmentConfig, DetectorError
-from detector.data import EvalDataset, TrainDataset, collate, load_split, read_image
+from dataset import read_split
+from detector.config import AugmentConfig
+from detector.data import EvalDataset, TrainDataset, box_targets, collate, ignored_boxes
 
 
 def copy_data(src: Path, dst: Path) -> Path:
@@ -26,101 +25,57 @@ def edit_annotations(root: Path, split: str, change) -> None:
 
 
 def test_split_reads_categories_from_the_file(toy_data: Path) -> None:
-    split = load_split(toy_data, "train")
+    split = read_split(toy_data, "train")
     assert [(c.id, c.name) for c in split.categories] == [(3, "clamp_on_rail"), (7, "clamp_off_rail")]
     coco = json.loads((toy_data / "annotations" / "train.json").read_text())
-    assert len(split.records) == len(coco["images"]) == 8
-    n_boxes = sum(len(r.boxes) for r in split.records)
-    assert n_boxes == len(coco["annotations"])
+    assert len(split.images) == len(coco["images"]) == 8
+    targets = [box_targets(r, split.categories) for r in split.images]
+    assert sum(len(boxes) for boxes, _ in targets) == len(coco["annotations"]) and ignored_boxes(split) == 0
     first = coco["annotations"][0]
-    rec = next(r for r in split.records if r.image_id == first["image_id"])
+    boxes, labels = next(t for r, t in zip(split.images, targets) if r.image_id == first["image_id"])
     x, y, w, h = first["bbox"]
-    assert [x, y, x + w, y + h] in rec.boxes.tolist()
+    assert [x, y, x + w, y + h] in boxes.tolist()
     # class index = rank of the category id
-    k = rec.boxes.tolist().index([x, y, x + w, y + h])
-    assert rec.labels[k] == {3: 0, 7: 1}[first["category_id"]]
+    k = boxes.tolist().index([x, y, x + w, y + h])
+    assert labels[k] == {3: 0, 7: 1}[first["category_id"]]
 
 
-@pytest.mark.parametrize(
-    "change,message",
-    [
-        (lambda c: c["annotations"].append({**c["annotations"][0], "id": 999, "image_id": 4242}), "image 4242"),
-        (lambda c: c["annotations"].append({**c["annotations"][0], "id": 999, "category_id": 5}), "category_id 5"),
-        (lambda c: c["images"].append(c["images"][0]), "listed twice"),
-        (lambda c: c.pop("categories"), "keys"),
-        (lambda c: c["annotations"][0].update(bbox=[1, 2, 3]), "bbox"),
-        (lambda c: c.update(categories=[]), "categories"),
-    ],
-)
-def test_inconsistent_annotation_files_are_refused(toy_data: Path, tmp_path: Path, change, message: str) -> None:
+def test_crowd_and_degenerate_boxes_are_not_trained_on(toy_data: Path, tmp_path: Path) -> None:
     root = copy_data(toy_data, tmp_path / "d")
+
+    def change(coco: dict) -> None:
+        a, b, c = coco["annotations"][:3]
+        a["iscrowd"] = 1
+        b["bbox"] = [-5.0, 3.0, 5.5, 9.0]  # 0.5 px wide once clipped to the image
+        c["bbox"] = [120.0, 90.0, 20.0, 20.0]  # clipped to [120, 90, 128, 96]
+
     edit_annotations(root, "train", change)
-    with pytest.raises(DetectorError, match=message):
-        load_split(root, "train")
-
-
-def test_missing_folder_split_and_bad_json(toy_data: Path, tmp_path: Path) -> None:
-    with pytest.raises(DetectorError, match="does not exist"):
-        load_split(tmp_path / "nothing", "train")
-    with pytest.raises(DetectorError, match=r"splits found: \['test', 'train', 'val'\]"):
-        load_split(toy_data, "holdout")
-    root = copy_data(toy_data, tmp_path / "d")
-    (root / "annotations" / "val.json").write_text("{not json")
-    with pytest.raises(DetectorError, match="not a readable JSON"):
-        load_split(root, "val")
-
-
-def test_missing_files_are_left_out_and_counted(toy_data: Path, tmp_path: Path, caplog) -> None:
-    root = copy_data(toy_data, tmp_path / "d")
-    gone = sorted((root / "images" / "train").glob("*.png"))[:2]
-    for p in gone:
-        p.unlink()
-    with caplog.at_level(logging.WARNING, logger="detector"):
-        split = load_split(root, "train")
-    assert len(split.records) == 6 and sorted(split.missing) == sorted(str(p) for p in gone)
-    assert "2 of 8 image files are missing" in caplog.text
-    for p in (root / "images" / "train").glob("*.png"):
-        p.unlink()
-    with pytest.raises(DetectorError, match="none of the 8 image files exist"):
-        load_split(root, "train")
+    split = read_split(root, "train")
+    assert ignored_boxes(split) == 2
+    c = json.loads((root / "annotations" / "train.json").read_text())["annotations"][2]
+    boxes, _ = box_targets(next(r for r in split.images if r.image_id == c["image_id"]), split.categories)
+    assert [120.0, 90.0, 128.0, 96.0] in boxes.tolist()
 
 
 def test_corrupt_and_resized_images_are_skipped_when_read(toy_data: Path, tmp_path: Path) -> None:
     root = copy_data(toy_data, tmp_path / "d")
-    split = load_split(root, "train")
-    split.records[0].path.write_bytes(b"\x89PNG\r\n\x1a\n truncated")
-    cv2.imwrite(str(split.records[1].path), np.zeros((50, 60, 3), np.uint8))
-    ds = EvalDataset(split.records, (128, 96))
+    split = read_split(root, "train")
+    split.images[0].path.write_bytes(b"\x89PNG\r\n\x1a\n truncated")
+    cv2.imwrite(str(split.images[1].path), np.zeros((50, 60, 3), np.uint8))
+    ds = EvalDataset(split.images, (128, 96))
     batch = collate([ds[i] for i in range(4)])
     assert batch["images"].shape == (2, 3, 96, 128)
     reasons = dict(batch["skipped"])
-    assert reasons[str(split.records[0].path)] == "unreadable or corrupt"
-    assert "60x50 differs from the annotation's 128x96" in reasons[str(split.records[1].path)]
+    assert reasons[str(split.images[0].path)] == "unreadable or corrupt"
+    assert "60x50 differs from the annotation's 128x96" in reasons[str(split.images[1].path)]
     train = TrainDataset(split, (128, 96), AugmentConfig(), seed=0)
     items = [train[i] for i in range(8)]
     assert [it["image"] is None for it in items[:3]] == [True, True, False]
     assert collate(items[:2])["images"] is None
 
 
-def test_read_image_converts_grey_rgba_and_16_bit(tmp_path: Path) -> None:
-    grey = (np.arange(12 * 10) % 256).astype(np.uint8).reshape(10, 12)
-    cv2.imwrite(str(tmp_path / "g.png"), grey)
-    out = read_image(tmp_path / "g.png")
-    assert out is not None and out.shape == (10, 12, 3) and (out == grey[..., None]).all()
-    bgra = np.zeros((10, 12, 4), np.uint8)
-    bgra[..., 2] = 200  # red in BGR order
-    bgra[..., 3] = 255
-    cv2.imwrite(str(tmp_path / "a.png"), bgra)
-    out = read_image(tmp_path / "a.png")
-    assert out is not None and out.shape == (10, 12, 3) and (out[..., 0] == 200).all()
-    cv2.imwrite(str(tmp_path / "w.png"), np.full((10, 12), 40000, np.uint16))
-    out = read_image(tmp_path / "w.png")
-    assert out is not None and out.dtype == np.uint8 and out.shape == (10, 12, 3)
-    assert read_image(tmp_path / "none.png") is None
-
-
 def test_training_samples_depend_only_on_seed_epoch_and_index(toy_data: Path) -> None:
-    split = load_split(toy_data, "train")
+    split = read_split(toy_data, "train")
     a = TrainDataset(split, (128, 96), AugmentConfig(), seed=1)
     b = TrainDataset(split, (128, 96), AugmentConfig(), seed=1)
     b[5], b[2]  # noqa: B018 - reading other items first changes nothing
@@ -142,8 +97,8 @@ def test_training_samples_depend_only_on_seed_epoch_and_index(toy_data: Path) ->
 def test_images_without_objects_are_kept_and_batch(toy_data: Path, tmp_path: Path) -> None:
     root = copy_data(toy_data, tmp_path / "d")
     edit_annotations(root, "val", lambda c: c.update(annotations=[]))
-    split = load_split(root, "val")
-    assert len(split.records) == 4 and all(len(r.boxes) == 0 for r in split.records)
+    split = read_split(root, "val")
+    assert len(split.images) == 4 and all(len(box_targets(r, split.categories)[0]) == 0 for r in split.images)
     batch = collate([TrainDataset(split, (128, 96), AugmentConfig(), 0)[i] for i in range(4)])
     assert batch["targets"]["boxes"].shape == (4, 0, 4) and batch["targets"]["mask"].shape == (4, 0)
 
@@ -157,7 +112,7 @@ def test_loader_workers_do_not_deadlock_after_opencv_ran_threaded(toy_data: Path
     for _ in range(3):
         cv2.resize(big, (800, 600))
         cv2.warpAffine(big, np.eye(2, 3), (1600, 1200))
-    ds = EvalDataset(load_split(toy_data, "val").records, (128, 96))
+    ds = EvalDataset(read_split(toy_data, "val").images, (128, 96))
     loader = torch.utils.data.DataLoader(ds, batch_size=2, num_workers=2, collate_fn=collate, timeout=60)
     assert sum(len(b["meta"]) for b in loader) == 4
 
@@ -173,10 +128,10 @@ def test_images_of_another_size_are_fitted_with_their_boxes(toy_data: Path, tmp_
         if a["image_id"] == im["id"]:
             a["bbox"] = [2 * v for v in a["bbox"]]
     (root / "annotations" / "train.json").write_text(json.dumps(coco))
-    big = load_split(root, "train")
-    small = load_split(toy_data, "train")
-    assert big.records[0].width == 256
-    item = EvalDataset(big.records, (128, 96))[0]
+    big = read_split(root, "train")
+    small = read_split(toy_data, "train")
+    assert big.images[0].width == 256
+    item = EvalDataset(big.images, (128, 96))[0]
     assert item["scale"] == 0.5 and item["pad"] == (0.0, 0.0) and item["size"] == (256, 192)
     flat = AugmentConfig(mosaic=0.0, scale=0.0, translate=0.0, fliplr=0.0, hsv_h=0.0, hsv_s=0.0, hsv_v=0.0)
     got = TrainDataset(big, (128, 96), flat, 0)[0]

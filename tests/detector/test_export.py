@@ -8,9 +8,9 @@ import onnx
 import pytest
 import torch
 
+from dataset import Category
 from detector.checkpoint import load_checkpoint, make_checkpoint, net_from_checkpoint
 from detector.config import DetectorError, ModelConfig, PostprocessConfig
-from detector.data import Category
 from detector.export import export_onnx, onnx_session
 from detector.model import DecodedNet, YoloNet
 
@@ -51,8 +51,8 @@ def test_trained_weights_export_within_tolerance_at_640x480(overfit_run: dict, t
 
 @pytest.mark.slow
 def test_detector_api_gives_the_same_detections_from_onnx(overfit_run: dict, tmp_path: Path) -> None:
+    from common.images import read_rgb
     from detector.__main__ import main
-    from detector.data import read_image
     from detector.inference import Detector
 
     weights = overfit_run["run"] / "best.pt"
@@ -60,7 +60,7 @@ def test_detector_api_gives_the_same_detections_from_onnx(overfit_run: dict, tmp
     pt, ox = Detector.load(weights, "cpu"), Detector.load(tmp_path / "m.onnx")
     assert ox.categories == pt.categories and ox.imgsz == pt.imgsz and ox.post == pt.post
     for path in sorted((overfit_run["data"] / "images" / "train").glob("*.png"))[:3]:
-        image = read_image(path)
+        image = read_rgb(path)
         a, b = pt.detect(image), ox.detect(image)
         assert len(a) == len(b) > 0
         for (box_a, score_a, id_a), (box_b, score_b, id_b) in zip(a, b):

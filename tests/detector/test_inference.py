@@ -5,8 +5,8 @@ import pytest
 import torch
 from torchvision.ops import nms
 
+from dataset import Category
 from detector.config import DetectorError, ModelConfig, PostprocessConfig
-from detector.data import Category
 from detector.inference import Detector, postprocess
 from detector.model import YoloNet
 

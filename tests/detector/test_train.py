@@ -7,8 +7,10 @@ from pathlib import Path
 import pytest
 import torch
 
+from dataset import DatasetError, Split, read_split
 from detector.checkpoint import load_checkpoint
 from detector.config import DetectorError, TrainConfig
+from detector.toyset import write_toyset
 from detector.train import epoch_order, learning_rate, run_training, warmup_iters
 
 from .conftest import tiny_configs
@@ -40,24 +42,30 @@ def test_epoch_order_is_a_seeded_permutation() -> None:
     assert not (a == epoch_order(50, 1, 3)).all()
 
 
+def splits(data: Path, train: str = "train", val: str = "val") -> tuple[Split, Split]:
+    return read_split(data, train), read_split(data, val)
+
+
 def read_losses(path: Path) -> list[tuple[str, ...]]:
     with path.open() as f:
         return [(r["epoch"], r["loss"], r["box"], r["cls"], r["dfl"], r["AP"]) for r in csv.DictReader(f)]
 
 
 def test_resume_after_a_stop_mid_epoch_gives_the_same_model(toy_data: Path, tmp_path: Path) -> None:
-    straight = run_training(toy_data, tmp_path / "a", tiny_configs(), progress=False)
+    straight = run_training(*splits(toy_data), tmp_path / "a", tiny_configs(), progress=False)
     assert not straight["stopped"]
     # same seed, stopped after 1 iteration (mid-epoch, 2 iterations per epoch), then resumed twice
-    stopped = run_training(toy_data, tmp_path / "b", tiny_configs(stop_after_iters=1), progress=False)
+    stopped = run_training(*splits(toy_data), tmp_path / "b", tiny_configs(stop_after_iters=1), progress=False)
     assert stopped == {"stopped": True, "epoch": 0, "iter": 1}
     state = load_checkpoint(tmp_path / "b" / "last.pt")["state"]
     assert (state["epoch"], state["iter"]) == (0, 1)
     again = run_training(
-        toy_data, tmp_path / "b", resume=True, explicit={"train": {"stop_after_iters": 2}}, progress=False
+        *splits(toy_data), tmp_path / "b", resume=True, explicit={"train": {"stop_after_iters": 2}}, progress=False
     )
     assert again["stopped"] and (again["epoch"], again["iter"]) == (1, 1)
-    run_training(toy_data, tmp_path / "b", resume=True, explicit={"train": {"stop_after_iters": 0}}, progress=False)
+    run_training(
+        *splits(toy_data), tmp_path / "b", resume=True, explicit={"train": {"stop_after_iters": 0}}, progress=False
+    )
     a, b = load_checkpoint(tmp_path / "a" / "last.pt"), load_checkpoint(tmp_path / "b" / "last.pt")
     for key in ("model", "ema"):
         for name, tensor in a["state"][key].items():
@@ -77,8 +85,8 @@ def test_resume_after_a_stop_mid_epoch_gives_the_same_model(toy_data: Path, tmp_
 
 
 def test_a_different_seed_gives_a_different_model(toy_data: Path, tmp_path: Path) -> None:
-    run_training(toy_data, tmp_path / "s0", tiny_configs(epochs=1), progress=False)
-    run_training(toy_data, tmp_path / "s1", tiny_configs(epochs=1, seed=1), progress=False)
+    run_training(*splits(toy_data), tmp_path / "s0", tiny_configs(epochs=1), progress=False)
+    run_training(*splits(toy_data), tmp_path / "s1", tiny_configs(epochs=1, seed=1), progress=False)
     w0 = load_checkpoint(tmp_path / "s0" / "last.pt")["state"]["model"]
     w1 = load_checkpoint(tmp_path / "s1" / "last.pt")["state"]["model"]
     assert not torch.equal(w0["backbone.stem.conv.weight"], w1["backbone.stem.conv.weight"])
@@ -86,23 +94,28 @@ def test_a_different_seed_gives_a_different_model(toy_data: Path, tmp_path: Path
 
 def test_run_folders_are_protected(toy_data: Path, tmp_path: Path) -> None:
     with pytest.raises(DetectorError, match="nothing to resume"):
-        run_training(toy_data, tmp_path / "r", tiny_configs(), resume=True, progress=False)
-    run_training(toy_data, tmp_path / "r", tiny_configs(epochs=1), progress=False)
+        run_training(*splits(toy_data), tmp_path / "r", tiny_configs(), resume=True, progress=False)
+    run_training(*splits(toy_data), tmp_path / "r", tiny_configs(epochs=1), progress=False)
     with pytest.raises(DetectorError, match="already holds a training run"):
-        run_training(toy_data, tmp_path / "r", tiny_configs(epochs=1), progress=False)
+        run_training(*splits(toy_data), tmp_path / "r", tiny_configs(epochs=1), progress=False)
     with pytest.raises(DetectorError, match=r"train.batch = 2 differs from the saved 4"):
-        run_training(toy_data, tmp_path / "r", resume=True, explicit={"train": {"batch": 2}}, progress=False)
-    with pytest.raises(DetectorError, match="trained on"):
-        run_training(tmp_path, tmp_path / "r", resume=True, progress=False)
+        run_training(*splits(toy_data), tmp_path / "r", resume=True, explicit={"train": {"batch": 2}}, progress=False)
+    other = write_toyset(tmp_path / "other", {"train": 8, "val": 4}, size=(128, 96), seed=5, category_ids=(3, 7))
+    with pytest.raises(
+        DetectorError, match=r"trained on .* \(splits train, val\), not on .*other \(splits train, val\)"
+    ):
+        run_training(*splits(other), tmp_path / "r", resume=True, progress=False)
+    with pytest.raises(DetectorError, match=r"\(splits train, val\), not on .* \(splits train, test\)"):
+        run_training(*splits(toy_data, val="test"), tmp_path / "r", resume=True, progress=False)
     # a finished run resumes to nothing new
-    done = run_training(toy_data, tmp_path / "r", resume=True, progress=False)
+    done = run_training(*splits(toy_data), tmp_path / "r", resume=True, progress=False)
     assert not done["stopped"] and len(done["history"]) == 1
 
 
 def test_bad_training_arguments(toy_data: Path, tmp_path: Path) -> None:
     with pytest.raises(DetectorError, match="multiples of 32"):
-        run_training(toy_data, tmp_path / "x", tiny_configs(imgsz=(100, 96)), progress=False)
+        run_training(*splits(toy_data), tmp_path / "x", tiny_configs(imgsz=(100, 96)), progress=False)
     with pytest.raises(DetectorError, match="fewer than --batch 16"):
-        run_training(toy_data, tmp_path / "x", tiny_configs(batch=16), progress=False)
-    with pytest.raises(DetectorError, match="no split 'holdout'"):
-        run_training(toy_data, tmp_path / "x", tiny_configs(), val_split="holdout", progress=False)
+        run_training(*splits(toy_data), tmp_path / "x", tiny_configs(batch=16), progress=False)
+    with pytest.raises(DatasetError, match="no split 'holdout'"):
+        run_training(*splits(toy_data, val="holdout"), tmp_path / "x", tiny_configs(), progress=False)

@@ -1,4 +1,4 @@
-"""Pinhole projection and back-projection round trips, look-at frames, frame conversion."""
+"""Pinhole projection and back-projection round trips, look-at frames, frame and pixel convention conversion."""
 
 from __future__ import annotations
 
@@ -10,11 +10,16 @@ from geometry.camera import (
     backproject,
     check_intrinsics,
     depth_to_points,
+    intrinsics_centre_from_edge,
+    intrinsics_edge_from_centre,
     intrinsics_from_fov,
     look_at,
     opencv_from_opengl,
     opengl_from_opencv,
+    pixels_centre_from_edge,
+    pixels_edge_from_centre,
     project,
+    rescale_pixels,
 )
 from geometry.transforms import check_transform, invert_transform, transform_points
 
@@ -77,3 +82,34 @@ def test_opengl_opencv_round_trip() -> None:
 def test_check_intrinsics_rejects_bad_matrices(K: np.ndarray) -> None:
     with pytest.raises(ValueError, match="K"):
         check_intrinsics(K)
+
+
+def test_pixel_edge_intrinsics_shift_the_principal_point_by_half_a_pixel() -> None:
+    K = np.array([[240.0, 0.25, 319.5], [0.0, 250.0, 239.5], [0.0, 0.0, 1.0]])
+    Ke = intrinsics_edge_from_centre(K)
+    np.testing.assert_array_equal(Ke, [[240.0, 0.25, 320.0], [0.0, 250.0, 240.0], [0.0, 0.0, 1.0]])
+    np.testing.assert_array_equal(K[:2, 2], [319.5, 239.5])  # the input is not modified
+    np.testing.assert_array_equal(intrinsics_centre_from_edge(Ke), K)
+
+
+def test_pixel_edge_conversions_round_trip_and_agree_with_projection() -> None:
+    rng = np.random.default_rng(1)
+    K = np.array([[500.0, 0.7, 320.2], [0.0, 480.0, 241.9], [0.0, 0.0, 1.0]])
+    np.testing.assert_allclose(intrinsics_centre_from_edge(intrinsics_edge_from_centre(K)), K, atol=1e-12)
+    pts = rng.uniform([-0.5, -0.4, 0.3], [0.5, 0.4, 3.0], (50, 3))
+    uv = project(pts, K)
+    # projecting with the pixel-edge K gives the pixel-edge coordinates of the same points
+    np.testing.assert_allclose(project(pts, intrinsics_edge_from_centre(K)), pixels_edge_from_centre(uv), atol=1e-12)
+    np.testing.assert_allclose(pixels_centre_from_edge(pixels_edge_from_centre(uv)), uv, atol=1e-12)
+    np.testing.assert_array_equal(pixels_edge_from_centre([[0.0, 0.0]]), [[0.5, 0.5]])
+
+
+def test_rescale_pixels() -> None:
+    # doubling a 4-pixel row: old centres 0 and 3 lie between new pixels 0/1 and 6/7
+    np.testing.assert_array_equal(rescale_pixels([[0.0, 3.0]], 2.0), [[0.5, 6.5]])
+    np.testing.assert_array_equal(rescale_pixels([[0.5, 6.5]], 0.5), [[0.0, 3.0]])
+    np.testing.assert_array_equal(rescale_pixels([[1.0, 1.0]], [3.0, 2.0]), [[4.0, 2.5]])
+    # a point projects into the 3x supersampled image where the resized K puts it
+    pts = np.random.default_rng(2).uniform([-0.5, -0.4, 0.3], [0.5, 0.4, 3.0], (20, 3))
+    small, big = intrinsics_from_fov(64, 48, 50.0), intrinsics_from_fov(192, 144, 50.0)
+    np.testing.assert_allclose(rescale_pixels(project(pts, small), 3.0), project(pts, big), atol=1e-10)

@@ -111,6 +111,30 @@ def run(argv: list[str]) -> int:
         return int(exc.code or 0)
 
 
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["fit", "--components", "0"], "fit: error: argument --components: expected an integer >= 1, got '0'"),
+        (["fit", "--samples", "1"], "fit: error: argument --samples: expected an integer >= 2, got '1'"),
+        (["plot", "--length-scale", "0"], "plot: error: argument --length-scale: expected a number > 0, got '0'"),
+        (["fit", "--tol", "-0.5"], "fit: error: argument --tol: expected a number >= 0, got '-0.5'"),
+        (["fit", "--via-variance", "inf"], "fit: error: argument --via-variance: expected a number >= 0, got 'inf'"),
+        (["predict", "--n", "1"], "predict: error: argument --n: expected an integer >= 2, got '1'"),
+        (
+            ["predict", "--object-pose", *"0 0 nan 1 0 0 0".split()],
+            "predict: error: argument --object-pose: expected a finite number, got 'nan'",
+        ),
+    ],
+)
+def test_a_bad_number_is_refused_while_parsing(
+    argv: list[str], message: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    paths = ["--model", str(tmp_path / "s.npz")] if argv[0] == "predict" else ["--demos", str(tmp_path)]
+    assert run([*argv, *paths, "--out", str(tmp_path / "o")]) == 2
+    assert error_line(capsys) == f"python -m learning {message} (see --help)"
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_bad_demonstration_file_is_reported(demo_dir: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     bad = tmp_path / "bad"
     bad.mkdir()
@@ -141,4 +165,4 @@ def test_python_dash_m_entry_point(tmp_path: Path) -> None:
         timeout=120,
     )
     assert res.returncode == 2
-    assert res.stderr.strip() == f"learning predict: error: {tmp_path / 'x.npz'}: no such skill file"
+    assert res.stderr.strip() == f"python -m learning predict: error: {tmp_path / 'x.npz'}: no such skill file"

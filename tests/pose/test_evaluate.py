@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from dataset import Annotation
 from geometry.transforms import rotation_about_axis, rotation_about_z, transform_from
-from pose.dataset import GroundTruth
 from pose.evaluate import Tally, box_iou, format_table, match_boxes, stats, summarize
 from pose.records import ObjectPose, Skipped
 
@@ -31,8 +31,8 @@ def test_stats() -> None:
     assert stats([]) == {"mean": None, "median": None, "p95": None}
 
 
-def _truth(T: np.ndarray) -> GroundTruth:
-    return GroundTruth(1, np.zeros(4), 2, T, {}, 1.0)
+def _truth(T: np.ndarray) -> Annotation:
+    return Annotation(1, 1, 2, np.zeros(4), 0.0, T_base_object=T)
 
 
 def _pose(T: np.ndarray, has_yaw: bool = True) -> ObjectPose:

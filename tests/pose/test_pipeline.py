@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from dataset import read_split
 from pose.cli import main
-from pose.dataset import load_split
 from pose.pipeline import detector_detections, load_detector
 
 
@@ -19,9 +19,9 @@ def untrained_weights(tmp_path_factory: pytest.TempPathFactory) -> Path:
     pytest.importorskip("detector", reason="the detector package is not importable")
     import torch
 
+    from dataset import Category
     from detector.checkpoint import atomic_torch_save, make_checkpoint
     from detector.config import ModelConfig, PostprocessConfig
-    from detector.data import Category
     from detector.model import YoloNet
 
     torch.manual_seed(0)
@@ -35,7 +35,7 @@ def untrained_weights(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 def test_detector_boxes_reach_the_estimator(untrained_weights: Path, rendered: Path, tmp_path: Path) -> None:
     det = load_detector(untrained_weights)
-    frame = load_split(rendered, "test").frames[0]
+    frame = read_split(rendered, "test").images[0]
     dets = detector_detections(det, frame.rgb())
     assert dets and all(d.bbox_xyxy.shape == (4,) and d.category_id in (1, 2) for d in dets)
     out = tmp_path / "e.json"
@@ -44,7 +44,7 @@ def test_detector_boxes_reach_the_estimator(untrained_weights: Path, rendered: P
     rows = json.loads(out.read_text())["rows"]
     assert [r["boxes"] for r in rows] == ["truth", "detector"]
     d = rows[1]
-    assert d["detections"] == len(dets) and d["truths"] == len(frame.labels)
+    assert d["detections"] == len(dets) and d["truths"] == len(frame.annotations)
     # every detector box either matched a clamp, matched none, or was skipped with a reason
     assert d["n"] + d["skipped"] <= d["detections"] and d["unmatched_detections"] <= d["detections"]
     assert np.isfinite(rows[0]["position_mm"]["median"])

@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from dataset import read_split
 from geometry.camera import look_at, project
 from geometry.transforms import (
     invert_transform,
@@ -19,7 +20,6 @@ from geometry.transforms import (
 )
 from pose.clamp_model import clamp_model
 from pose.config import FitConfig, RobustConfig, SupportConfig
-from pose.dataset import load_split
 from pose.estimate import estimate, estimate_detailed
 from pose.robust import height_profile_sign, trimmed_centre
 from sim import workcell as wc
@@ -104,15 +104,16 @@ def test_trimmed_centre_ignores_outliers() -> None:
 def _errors(data: Path, method: str, noise: bool) -> tuple[np.ndarray, np.ndarray]:
     rng = np.random.default_rng(5)
     pos, yaw = [], []
-    for frame in load_split(data, "test"):
-        depth = frame.depth()
+    for frame in read_split(data, "test"):
+        cam = frame.require_camera()
+        depth = cam.depth()
         if noise:
             depth = apply_depth_noise(depth, "kinect", rng)
-        dets = [(g.bbox_xyxy, 1.0, g.category_id) for g in frame.labels]
-        poses, skipped = estimate_detailed(dets, depth, frame.K, frame.T_base_camera, method)
+        dets = [(g.bbox_xyxy, 1.0, g.category_id) for g in frame.annotations]
+        poses, skipped = estimate_detailed(dets, depth, cam.K, cam.T_base_camera, method)
         assert len(skipped) <= 1
         for p in poses:
-            g = frame.labels[p.detection_index].T_base_object
+            g = frame.annotations[p.detection_index].require_pose()
             pos.append(np.linalg.norm(p.position - g[:3, 3]))
             if p.has_yaw and abs(g[2, 0]) < 0.866:
                 yaw.append(abs(float(wrap_angle(p.yaw - yaw_of(g)))))
