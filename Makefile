@@ -38,7 +38,7 @@ lint: setup
 	.venv/bin/ruff format --check .
 
 typecheck: setup
-	.venv/bin/mypy common geometry sim dataset datagen detector calibration pose learning demo
+	.venv/bin/mypy common geometry sim dataset datagen detector calibration pose learning demo recorder
 
 # one BLAS thread per process: the suite's numpy work is small, and threaded
 # OpenBLAS on 2 shared cores slows GMM fits many times over

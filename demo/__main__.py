@@ -10,7 +10,7 @@ import argparse
 from collections.abc import Sequence
 from pathlib import Path
 
-from common.cli import Parser, int_in, int_range, nonnegative_int, positive_int, run_command
+from common.cli import BadValue, Parser, int_in, int_range, nonnegative_int, positive_int, run_command
 from common.errors import InputError
 from demo import pipeline
 from demo.pipeline import DemoConfig
@@ -33,7 +33,25 @@ def demo_parser() -> Parser:
     p.add_argument(
         "--max-attempts", type=nonnegative_int, default=DemoConfig.max_attempts, help="0: twice the clamps, plus 2"
     )
+    p.add_argument(
+        "--skill",
+        type=skill_file,
+        action="append",
+        default=[],
+        metavar="NAME=FILE",
+        help="use a skill file (e.g. pick=pick.npz from python -m learning fit) instead of the taught skill",
+    )
     return p
+
+
+def skill_file(text: str) -> tuple[str, str]:
+    """``NAME=FILE`` of --skill, the file existing."""
+    name, sep, path = text.partition("=")
+    if not sep or not name or not path:
+        raise BadValue(f"expected NAME=FILE like pick=pick.npz, got {text!r}")
+    if not Path(path).is_file():
+        raise BadValue(f"{path} does not exist")
+    return name, path
 
 
 def cmd_demo(a: argparse.Namespace) -> int:
@@ -49,6 +67,7 @@ def cmd_demo(a: argparse.Namespace) -> int:
         weights=a.weights,
         calibration_poses=a.calibration_poses,
         max_attempts=a.max_attempts,
+        skill_files=tuple(a.skill),
     )
     report = pipeline.run(cfg, a.out)
     print(format_report(report))

@@ -35,7 +35,7 @@ from common.files import write_json_atomic
 from demo import planning, teacher
 from demo.cleanup import Cleanup, LookConfig
 from demo.records import ClampRecord, Report
-from demo.skills import Skills, load_skills, teach
+from demo.skills import Skills, load_skills, teach, with_skill_files
 from pose.support import known_support_height
 from sim import workcell as wc
 from sim.records import CATEGORIES, SceneSpec
@@ -68,6 +68,7 @@ class DemoConfig:
     min_score: float = 0.5  # detections at or above this score are taken when their pose fits
     max_attempts: int = 0  # pick attempts before the episode gives up; 0: twice the clamps, plus two
     weights: str = ""  # detector weights; empty = the shipped ones
+    skill_files: tuple[tuple[str, str], ...] = ()  # (name, skill file): replace the taught pick / place / place_bin
 
 
 def demo_scene(cfg: DemoConfig, view: ViewConfig) -> SceneSpec:
@@ -183,6 +184,7 @@ def run(cfg: DemoConfig, out: Path, progress: bool = True) -> Report:
 
     t_wall = time.perf_counter()
     skills = teach(out / "skills", teacher.TeacherConfig(seed=cfg.seed), ik=None)
+    skills = with_skill_files(skills, dict(cfg.skill_files))
     report, cleanup = run_episode(cfg, out, skills, progress)
     report.wall_seconds = round(time.perf_counter() - t_wall, 1)
     write_report(out, report)

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import dataclass, replace
 from pathlib import Path
 
+from common.errors import InputError
 from demo.motion import IK
 from demo.teacher import TeacherConfig, pick_demonstrations, place_demonstrations
 from learning.demonstrations import write_demonstrations
@@ -24,6 +26,10 @@ class Skills:
     def as_dict(self) -> dict[str, Skill]:
         """The skills by name, as demo.planning reads them."""
         return {"pick": self.pick, "place": self.place, "place_bin": self.place_bin}
+
+
+FRAMES = {"pick": "approach", "place": "carry", "place_bin": "bin"}
+"""The skill frame each of the task's skills is learned in (see :class:`Skills`)."""
 
 
 LENGTH_SCALE = 0.25
@@ -61,3 +67,24 @@ def teach(out: Path, teacher: TeacherConfig | None = None, ik: IK | None = None)
 def load_skills(out: Path) -> Skills:
     """The skills saved by :func:`teach`."""
     return Skills(*(load_skill(out / f"{name}.npz") for name in ("pick", "place", "place_bin")))
+
+
+def with_skill_files(skills: Skills, files: Mapping[str, str | Path]) -> Skills:
+    """``skills`` with those named in ``files`` (``pick``, ``place``, ``place_bin``) read from skill files.
+
+    A skill learned elsewhere (recorded with ``python -m recorder``, fitted with ``python -m
+    learning fit``) replaces the taught one; it must be in the frame the planner uses for it
+    (:data:`FRAMES`).  InputError names a wrong name or frame; LearningError an unreadable file.
+    """
+    loaded = {}
+    for name, path in files.items():
+        if name not in FRAMES:
+            raise InputError(f"--skill {name}=...: expected one of {', '.join(FRAMES)}")
+        skill = load_skill(path)
+        if skill.frame != FRAMES[name]:
+            raise InputError(
+                f"--skill {name}={path}: the skill is in frame {skill.frame!r}, the planner needs {FRAMES[name]!r}"
+                f" (fit it with python -m learning fit --frame {FRAMES[name]})"
+            )
+        loaded[name] = skill
+    return replace(skills, **loaded)

@@ -12,7 +12,8 @@ set -euo pipefail
 SUDO=""
 if [ "$(id -u)" != "0" ]; then SUDO="sudo"; fi
 
-need_pkgs=(mesa-vulkan-drivers libvulkan1 vulkan-tools libegl1 libegl-mesa0 libgl1 libgles2 libglib2.0-0 libgomp1)
+# chromium: the browser of the recorder's GUI test (tests/recorder/test_web.py, driven by Playwright)
+need_pkgs=(mesa-vulkan-drivers libvulkan1 vulkan-tools libegl1 libegl-mesa0 libgl1 libgles2 libglib2.0-0 libgomp1 chromium)
 
 if [ ! -r /etc/debian_version ]; then
     echo "setup: not a Debian system; install Mesa >= 25 (lavapipe), libvulkan1 and EGL yourself" >&2

@@ -14,7 +14,9 @@ import pytest
 
 from tests.conftest import REPO
 
-PACKAGES = ("common", "geometry", "sim", "dataset", "datagen", "detector", "calibration", "pose", "learning", "demo")
+PACKAGES = (
+    "common", "geometry", "sim", "dataset", "datagen", "detector", "calibration", "pose", "learning", "demo", "recorder"
+)  # fmt: skip
 SHIPPED = ("best.pt", "args.json", "metrics.csv", "curves.png")
 """Files of detector/weights/, the package data."""
 NOT_SHIPPED = ("tests", "bench", "scripts", "data", "runs", "assets")
@@ -68,6 +70,8 @@ def test_the_wheel_holds_every_package_and_the_shipped_weights_only(built: tuple
         assert f"{package}/__init__.py" in names, package
     for name in SHIPPED:
         assert f"detector/weights/{name}" in names, name
+    for name in ("recorder/static/index.html", "recorder/scripts/pick.json", "recorder/scripts/place.json"):
+        assert name in names, name
     tops = {n.split("/")[0] for n in names}
     assert tops - set(PACKAGES) == {"tidybot_toolkit-0.1.0.dist-info"}
     assert not [n for n in names if n.split("/")[0] in NOT_SHIPPED]
