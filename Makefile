@@ -19,7 +19,7 @@ HELDOUT ?= data/clamps-heldout
 
 setup: $(STAMP)
 
-$(STAMP): requirements.txt requirements-dev.txt scripts/setup_system.sh scripts/check_render.py
+$(STAMP): requirements.txt requirements-dev.txt pyproject.toml scripts/setup_system.sh scripts/check_render.py
 	bash scripts/setup_system.sh
 	test -x $(PY) || python3 -m venv .venv
 	$(PIP) install -q --upgrade pip
