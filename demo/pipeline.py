@@ -132,6 +132,7 @@ def start_report(cfg: DemoConfig, world: World) -> Report:
     bin_side = "left" if world.pose_of("bin")[1, 3] > 0 else "right"
     report = Report(cfg.seed, cfg.scene, bin_side, cfg.planner, len(world.clamp_names()))
     report.clamp_records = clamp_records(world)
+    report.skill_files = dict(cfg.skill_files)
     return report
 
 

@@ -57,6 +57,7 @@ class Report:
     clamp_records: list[ClampRecord] = field(default_factory=list)
     looks: list[dict[str, Any]] = field(default_factory=list)  # per look: estimates against the truth
     calibration: dict[str, float] = field(default_factory=dict)
+    skill_files: dict[str, str] = field(default_factory=dict)  # skills read from files (--skill), not taught
     wall_seconds: float = 0.0
     sim_seconds: float = 0.0
 

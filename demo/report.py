@@ -26,6 +26,8 @@ def format_report(report: Report) -> str:
             f"{i:>2} {a.target:<14} {a.category:<15} {a.score:>5.2f} {a.position_error_mm:>10.1f} "
             f"{a.yaw_error_deg:>11.1f}  {a.plan or '-':<24} {a.outcome}"
         )
+    if report.skill_files:
+        lines.insert(1, "skills from files: " + ", ".join(f"{k} = {v}" for k, v in report.skill_files.items()))
     left = [f"{r.name} ({r.left})" for r in report.clamp_records if r.left]
     unreachable = [r.name for r in report.clamp_records if not r.reachable]
     if left:

@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from common.types import FloatArray
+from geometry.transforms import yaw_of
 from recorder.config import RecorderConfig
 from recorder.display import InformationDisplay
 from recorder.fsm import InvalidTransition
@@ -250,6 +251,15 @@ class DemoRecorder:
             "saved": [p.name for p in self.logger.saved],
             "vision_pending": self.vision_pending,
             "clamps_seen": len(self.frames.clamps),
+            "clamps": [
+                {
+                    "position": np.round(c.T_base_clamp[:3, 3], 4).tolist(),
+                    "yaw_deg": round(float(np.degrees(yaw_of(c.T_base_clamp))), 1),
+                    "score": round(c.score, 2),
+                    "category_id": c.category_id,
+                }
+                for c in self.frames.clamps
+            ],
             "bin_seen": self.frames.T_base_bin is not None,
         }
         with self.lock:

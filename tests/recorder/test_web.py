@@ -110,11 +110,19 @@ def test_record_a_demonstration_in_the_browser(server: Server, out: Path) -> Non
         realtime = float(page.locator("#realtime").text_content() or 0)
         print(f"camera view in the browser: {fps:.1f} frames/s, simulation at {realtime:.2f} x real time")
         assert fps >= 5.0
-        assert page.locator("#camera").evaluate("img => img.naturalWidth") == 320
+        # the frame shown is the 320-pixel render (a frame being swapped in has no size for a moment)
+        page.wait_for_function("document.getElementById('camera').naturalWidth === 320", timeout=10000)
         expect(page.locator("#mapping")).to_contain_text("hand +fz (10 N)")
         page.click("#btn-prepare")
         expect(page.locator("#logger")).to_have_text("prepared")
         expect(page.locator("#vision")).to_contain_text("clamps, bin seen", timeout=60000)
+        # the camera's estimates are listed, so a person knows where to steer the hand
+        n_seen = int((page.locator("#vision").text_content() or "0").split()[0])
+        expect(page.locator("#clamps tr.clamp")).to_have_count(n_seen)
+        _, state = call(server, "/state")
+        assert len(state["clamps"]) == n_seen > 0 and {"position", "yaw_deg", "score", "category_id"} <= set(
+            state["clamps"][0]
+        )
         expect(page.locator("#robot")).to_have_text("hold")
         page.click("#btn-teach")
         expect(page.locator("#robot")).to_have_text("teach")
