@@ -12,14 +12,16 @@ settles in the dataset come to rest in exactly these).
 
 from __future__ import annotations
 
+import contextlib
 import functools
-from dataclasses import dataclass
+from collections import OrderedDict
+from dataclasses import dataclass, field
 
 import numpy as np
 import trimesh
 from scipy.spatial import cKDTree
 
-from common.types import FloatArray
+from common.types import BoolArray, FloatArray, IntArray
 from sim.assets import mesh_for
 
 
@@ -34,6 +36,10 @@ class RestingPose:
     in_hole: bool = False  # upright with the peg in a rail hole (its bottom face on the rail top)
 
 
+SUBSET_TREES = 256
+"""Visible-subset k-d trees a :class:`ClampModel` keeps (least recently used dropped)."""
+
+
 @dataclass(frozen=True)
 class ClampModel:
     """Surface samples (object frame) with outward normals, their k-d tree, and the resting poses."""
@@ -43,6 +49,38 @@ class ClampModel:
     tree: cKDTree
     resting: tuple[RestingPose, ...]
     vertices: FloatArray  # (v, 3) mesh vertices, m
+    normal_offsets: FloatArray = field(init=False, repr=False, compare=False)  # (m,) n_i . x_i, m
+    # k-d trees over visible subsets, by visibility mask (ICP meets the same mask again once it settles)
+    _subset_trees: OrderedDict[bytes, tuple[cKDTree, IntArray]] = field(
+        default_factory=OrderedDict, init=False, repr=False, compare=False
+    )
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "normal_offsets", np.einsum("ij,ij->i", self.normals, self.points))
+
+    def subset_tree(self, visible: BoolArray) -> tuple[cKDTree, IntArray]:
+        """A k-d tree over the samples where ``visible`` (m,) is True and their indices; all when fewer than 3.
+
+        Built on first use and kept for the last :data:`SUBSET_TREES` masks.
+        """
+        sel = np.flatnonzero(visible)
+        if len(sel) < 3:
+            return self.tree, np.arange(len(self.points))
+        key = np.packbits(visible).tobytes()
+        trees = self._subset_trees
+        hit = trees.get(key)
+        if hit is not None:
+            # each OrderedDict call is atomic; another thread may have dropped the key in between
+            with contextlib.suppress(KeyError):
+                trees.move_to_end(key)
+            return hit
+        # an unbalanced tree with big leaves builds faster; the nearest neighbour is the same
+        entry = (cKDTree(self.points[sel], leafsize=32, balanced_tree=False, compact_nodes=False), sel)
+        trees[key] = entry
+        with contextlib.suppress(KeyError):
+            while len(trees) > SUBSET_TREES:
+                trees.popitem(last=False)
+        return entry
 
     def footprint_axis(self, pose: RestingPose) -> float:
         """Angle (rad) of the principal axis of the resting clamp's top view, in [0, pi)."""

@@ -24,13 +24,12 @@ Heights do not depend on (theta, t): they enter only through the matching.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial import cKDTree
 
-from common.types import BoolArray, FloatArray
-from geometry.camera import project
+from common.types import BoolArray, FloatArray, IntArray
 from geometry.transforms import rotation_about_z
 from pose.clamp_model import ClampModel, RestingPose
 
@@ -54,6 +53,7 @@ class Fit:
     weights : (n,) final weights in [0, 1].
     covariance : (3, 3) of (t_x, t_y, theta) from the Gauss-Newton normal equations (m^2, m rad, rad^2).
     see_through : fraction of the model's visible pixels where the camera measured something farther away.
+    visible : (m,) the model samples the camera sees at this pose (:func:`visible_samples`), when known.
     """
 
     resting: RestingPose
@@ -64,6 +64,7 @@ class Fit:
     covariance: FloatArray
     see_through: float
     iterations: int
+    visible: BoolArray | None = None
 
     def matrix(self) -> FloatArray:
         """``T_support_object`` (4, 4)."""
@@ -88,55 +89,117 @@ def visible_samples(
     nearest sample projected to the same pixel.  The see-through fraction is, over the
     visible pixels with a depth reading, the share where ``depth > z_model + tolerance``.
     """
-    T = cam.T_camera_support @ T_support_object
-    R, p = T[:3, :3], T[:3, 3]
-    pts = model.points @ R.T + p
-    vis = (np.einsum("ij,ij->i", model.normals @ R.T, -pts) > 0) & (pts[:, 2] > 1e-3)
-    idx = np.flatnonzero(vis)
+    vis, frac = visible_samples_batch(model, T_support_object[None], cam, depth, tolerance)
+    return vis[0], float(frac[0])
+
+
+def visible_samples_batch(
+    model: ClampModel, T_support_object: FloatArray, cam: Camera, depth: FloatArray | None, tolerance: float
+) -> tuple[BoolArray, FloatArray]:
+    """:func:`visible_samples` of ``b`` poses (b, 4, 4) at once: visibility (b, m) and see-through fractions (b,).
+
+    Each pose has its own z-buffer (over the bounding rectangle of its projected samples);
+    they share one array, so the per-pixel minimum is one ``np.minimum.at``.
+    """
+    b, m = len(T_support_object), len(model.points)
+    frac = np.ones(b)
+    vis = np.zeros(b * m, dtype=bool)
+    kept, cam_pts = [], []
+    for i in range(b):
+        T = cam.T_camera_support @ T_support_object[i]
+        R, p = T[:3, :3], T[:3, 3]
+        # the normal faces the camera: n_c . (-x_c) > 0 <=> n . x + n . (R^T p) < 0 in the object frame
+        f = np.flatnonzero(model.normal_offsets + model.normals @ (R.T @ p) < 0)
+        kept.append(f + i * m)
+        cam_pts.append(model.points[f] @ R.T + p)
+    x = np.concatenate(cam_pts)
+    front = x[:, 2] > 1e-3
+    idx, x = np.concatenate(kept)[front], x[front]
     if len(idx) == 0:
-        return vis, 1.0
-    uv = np.round(project(pts[idx], cam.K)).astype(np.int64)
-    inside = (uv[:, 0] >= 0) & (uv[:, 0] < cam.width) & (uv[:, 1] >= 0) & (uv[:, 1] < cam.height)
-    idx, uv = idx[inside], uv[inside]
-    vis[:] = False
+        return vis.reshape(b, m), frac
+    k = np.asarray(cam.K, dtype=np.float64)
+    z = x[:, 2]
+    xn, yn = x[:, 0] / z, x[:, 1] / z
+    # u = fx X/Z + s Y/Z + cx ; v = fy Y/Z + cy (geometry.camera.project), rounded to the pixel
+    u = np.round(k[0, 0] * xn + k[0, 1] * yn + k[0, 2]).astype(np.int64)
+    v = np.round(k[1, 1] * yn + k[1, 2]).astype(np.int64)
+    inside = (u >= 0) & (u < cam.width) & (v >= 0) & (v < cam.height)
+    idx, z = idx[inside], z[inside]
+    uv = np.stack([u[inside], v[inside]], axis=1)
     if len(idx) == 0:
-        return vis, 1.0
-    # z-buffer over the bounding rectangle of the projected samples
-    lo = uv.min(axis=0)
-    span = uv.max(axis=0) - lo + 1
-    flat = (uv[:, 1] - lo[1]) * span[0] + (uv[:, 0] - lo[0])
-    z = pts[idx, 2]
-    zbuf = np.full(int(span[0] * span[1]), np.inf)
+        return vis.reshape(b, m), frac
+    # z-buffer over the bounding rectangle of each pose's projected samples (idx is sorted by pose)
+    pose_of = idx // m
+    poses, first = np.unique(pose_of, return_index=True)
+    lo = np.minimum.reduceat(uv, first, axis=0)  # (p, 2) per pose present
+    span = np.maximum.reduceat(uv, first, axis=0) - lo + 1
+    size = span[:, 0] * span[:, 1]
+    offset = np.concatenate([[0], np.cumsum(size)])
+    slot = np.searchsorted(poses, pose_of)
+    flat = offset[slot] + (uv[:, 1] - lo[slot, 1]) * span[slot, 0] + (uv[:, 0] - lo[slot, 0])
+    zbuf = np.full(int(offset[-1]), np.inf)
     np.minimum.at(zbuf, flat, z)
     vis[idx[z <= zbuf[flat] + 0.002]] = True
-    frac = 0.0
+    frac[poses] = 0.0
     if depth is not None:
         hit = np.flatnonzero(np.isfinite(zbuf))
-        rows, cols = hit // span[0] + lo[1], hit % span[0] + lo[0]
+        hs = np.searchsorted(offset, hit, side="right") - 1
+        local = hit - offset[hs]
+        rows, cols = local // span[hs, 0] + lo[hs, 1], local % span[hs, 0] + lo[hs, 0]
         d = depth[rows, cols]
         valid = d > 0
-        frac = float(np.mean(d[valid] > zbuf[hit][valid] + tolerance)) if np.any(valid) else 0.0
-    return vis, frac
+        n_valid = np.bincount(hs[valid], minlength=len(poses))
+        n_see = np.bincount(hs[valid & (d > zbuf[hit] + tolerance)], minlength=len(poses))
+        frac[poses] = np.where(n_valid > 0, n_see / np.maximum(n_valid, 1), 0.0)
+    return vis.reshape(b, m), frac
 
 
 def robust_weights(dist: FloatArray, huber: float, trim: float) -> FloatArray:
     """Huber weights ``min(1, huber / d)`` with the worst ``1 - trim`` fraction set to 0; (n,)."""
     w = np.minimum(1.0, huber / np.maximum(dist, 1e-12))
     if trim < 1.0 and len(dist) > 4:
-        w[dist > np.quantile(dist, trim)] = 0.0
+        w[dist > quantile(dist, trim)] = 0.0
     return w
+
+
+def quantile(x: FloatArray, q: float) -> float:
+    """``np.quantile(x, q)`` (linear method) of finite values (n,), by one partial sort; the same bits."""
+    v = (len(x) - 1) * q
+    lo = min(int(np.floor(v)), len(x) - 1)
+    hi = min(lo + 1, len(x) - 1)
+    part = np.partition(x, (lo, hi))
+    a, b = part[lo], part[hi]
+    g = v - lo
+    diff = b - a
+    # numpy's lerp: a + (b - a) g below g = 0.5, b - (b - a)(1 - g) from there
+    return float(b - diff * (1.0 - g) if g >= 0.5 else a + diff * g)
+
+
+def nearest_visible(
+    model: ClampModel, local: FloatArray, visible: BoolArray, upper_bound: float = np.inf
+) -> tuple[FloatArray, IntArray]:
+    """Distance (n,) and index (n,) of the nearest visible sample to each object-frame point (n, 3).
+
+    All samples count when fewer than 3 are visible.  With ``upper_bound`` finite, points
+    with no visible sample that near get distance ``inf`` and index ``m`` (as ``cKDTree.query``).
+    """
+    tree, sel = model.subset_tree(visible)
+    dist, j = tree.query(local, distance_upper_bound=upper_bound)
+    j = np.asarray(j, dtype=np.intp)
+    far = j >= len(sel)
+    k = sel[np.minimum(j, len(sel) - 1)]
+    k[far] = len(model.points)
+    return np.asarray(dist, dtype=np.float64), k
 
 
 def match(
     points: FloatArray, model: ClampModel, T: FloatArray, visible: BoolArray
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Nearest visible samples (n, 3) and their normals (n, 3) in the support frame, and distances (n,)."""
-    sel = np.flatnonzero(visible)
-    if len(sel) < 3:
-        sel = np.arange(len(model.points))
     R, p = T[:3, :3], T[:3, 3]
     local = (points - p) @ R  # R^T (x - p), row by row
-    dist, j = cKDTree(model.points[sel]).query(local)
+    tree, sel = model.subset_tree(visible)
+    dist, j = tree.query(local)
     k = sel[j]
     return model.points[k] @ R.T + p, model.normals[k] @ R.T, np.asarray(dist, dtype=np.float64)
 
@@ -152,16 +215,13 @@ def gauss_newton_step(
     sw = float(w.sum())
     c = (w[:, None] * q[:, :2]).sum(axis=0) / sw
     dx, dy = q[:, 0] - c[0], q[:, 1] - c[1]
-    zeros, ones = np.zeros_like(dx), np.ones_like(dx)
-    J = -np.concatenate(
-        [
-            np.stack([n[:, 0], n[:, 1], n[:, 1] * dx - n[:, 0] * dy], axis=1),
-            np.sqrt(beta) * np.stack([ones, zeros, -dy], axis=1),
-            np.sqrt(beta) * np.stack([zeros, ones, dx], axis=1),
-        ]
-    )
+    sb, m = np.sqrt(beta), len(w)
+    J = np.empty((3 * m, 3))
+    J[:m, 0], J[:m, 1], J[:m, 2] = -n[:, 0], -n[:, 1], -(n[:, 1] * dx - n[:, 0] * dy)
+    J[m : 2 * m, 0], J[m : 2 * m, 1], J[m : 2 * m, 2] = -sb, -0.0, sb * dy
+    J[2 * m :, 0], J[2 * m :, 1], J[2 * m :, 2] = -0.0, -sb, -(sb * dx)
     d = p - q
-    r = np.concatenate([np.einsum("ij,ij->i", n, d), np.sqrt(beta) * d[:, 0], np.sqrt(beta) * d[:, 1]])
+    r = np.concatenate([np.einsum("ij,ij->i", n, d), sb * d[:, 0], sb * d[:, 1]])
     W = np.concatenate([w, w, w])
     A = J.T @ (W[:, None] * J) + 1e-12 * np.eye(3)
     step = np.linalg.solve(A, -J.T @ (W * r))
@@ -185,22 +245,59 @@ def icp(
     tol: float = 1e-5,
 ) -> Fit:
     """Refine ``(theta, t)`` of a resting clamp against support-frame points (n, 3); see the module docstring."""
-    t = np.asarray(t, dtype=np.float64).copy()
-    done = 0
-    for done in range(1, iterations + 1):  # noqa: B007 (the count is reported)
-        T = pose_matrix(resting, theta, t)
-        vis, _ = visible_samples(model, T, cam, None, see_through_tolerance)
-        q, n, dist = match(points, model, T, vis)
-        w = robust_weights(dist, huber, trim)
-        if w.sum() < 3:
+    starts = [(resting, theta, t)]
+    return icp_many(points, model, starts, cam, depth, iterations, huber, trim, beta, see_through_tolerance, tol)[0]
+
+
+def icp_many(
+    points: FloatArray,
+    model: ClampModel,
+    starts: Sequence[tuple[RestingPose, float, FloatArray]],
+    cam: Camera,
+    depth: FloatArray | None,
+    iterations: int,
+    huber: float = 0.0015,
+    trim: float = 0.9,
+    beta: float = 0.1,
+    see_through_tolerance: float = 0.006,
+    tol: float = 1e-5,
+    visible: Sequence[BoolArray | None] | None = None,
+) -> list[Fit]:
+    """:func:`icp` from each ``(resting, theta, t)`` of ``starts``, the same points and camera: one fit per start.
+
+    The fits run side by side, one z-buffer call per iteration for all that still move;
+    each follows exactly the path it would follow alone.  ``visible`` (m,) per start, where
+    given, is :func:`visible_samples` at the start pose (already known: not found again).
+    """
+    restings = [s[0] for s in starts]
+    thetas = [float(s[1]) for s in starts]
+    ts = [np.asarray(s[2], dtype=np.float64).copy() for s in starts]
+    done = [0] * len(starts)
+    active = list(range(len(starts)))
+    for it in range(1, iterations + 1):
+        if not active:
             break
-        step, c, _, _ = gauss_newton_step(points, q, n, w, beta)
-        dth = float(np.clip(step[2], -0.3, 0.3))
-        t = rotation_about_z(dth)[:2, :2] @ (t - c) + c + step[:2]
-        theta += dth
-        if abs(dth) < tol and np.linalg.norm(step[:2]) < tol:
-            break
-    return evaluate_fit(points, model, resting, theta, t, cam, depth, huber, trim, beta, see_through_tolerance, done)
+        Ts = np.stack([pose_matrix(restings[i], thetas[i], ts[i]) for i in active])
+        known = [visible[i] if it == 1 and visible is not None else None for i in active]
+        todo = [a for a, v in enumerate(known) if v is None]
+        found = iter(visible_samples_batch(model, Ts[todo], cam, None, see_through_tolerance)[0] if todo else ())
+        vis = [v if v is not None else next(found) for v in known]
+        moving = []
+        for a, i in enumerate(active):
+            done[i] = it
+            q, n, dist = match(points, model, Ts[a], vis[a])
+            w = robust_weights(dist, huber, trim)
+            if w.sum() < 3:
+                continue
+            step, c, _, _ = gauss_newton_step(points, q, n, w, beta)
+            dth = float(np.clip(step[2], -0.3, 0.3))
+            ts[i] = rotation_about_z(dth)[:2, :2] @ (ts[i] - c) + c + step[:2]
+            thetas[i] += dth
+            if not (abs(dth) < tol and np.linalg.norm(step[:2]) < tol):
+                moving.append(i)
+        active = moving
+    poses = list(zip(restings, thetas, ts))
+    return evaluate_fits(points, model, poses, cam, depth, huber, trim, beta, see_through_tolerance, done)
 
 
 def evaluate_fit(
@@ -222,14 +319,36 @@ def evaluate_fit(
     The covariance of the origin ``(t_x, t_y)`` and ``theta`` is ``s2 A^-1`` about the pivot,
     moved to the origin by the lever arm: ``d_origin = d_t + d_theta e_z x (t - c)``.
     """
-    T = pose_matrix(resting, theta, t)
-    vis, frac = visible_samples(model, T, cam, depth, see_through_tolerance)
-    q, n, dist = match(points, model, T, vis)
-    w = robust_weights(dist, huber, trim)
-    cov = np.full((3, 3), np.inf)
-    if w.sum() >= 3:
-        _, c, A, s2 = gauss_newton_step(points, q, n, w, beta)
-        lever = np.asarray(t) - c
-        G = np.array([[1.0, 0.0, -lever[1]], [0.0, 1.0, lever[0]], [0.0, 0.0, 1.0]])
-        cov = G @ (s2 * np.linalg.inv(A)) @ G.T
-    return Fit(resting, float(theta), np.asarray(t, dtype=np.float64), dist, w, cov, frac, iterations)
+    poses = [(resting, theta, t)]
+    return evaluate_fits(points, model, poses, cam, depth, huber, trim, beta, see_through_tolerance, [iterations])[0]
+
+
+def evaluate_fits(
+    points: FloatArray,
+    model: ClampModel,
+    poses: Sequence[tuple[RestingPose, float, FloatArray]],
+    cam: Camera,
+    depth: FloatArray | None,
+    huber: float = 0.0015,
+    trim: float = 0.9,
+    beta: float = 0.1,
+    see_through_tolerance: float = 0.006,
+    iterations: Sequence[int] | None = None,
+) -> list[Fit]:
+    """:func:`evaluate_fit` of each ``(resting, theta, t)`` of ``poses`` (one z-buffer call for all)."""
+    Ts = np.stack([pose_matrix(r, float(th), t) for r, th, t in poses])
+    vis, frac = visible_samples_batch(model, Ts, cam, depth, see_through_tolerance)
+    fits = []
+    for a, (resting, theta, t) in enumerate(poses):
+        q, n, dist = match(points, model, Ts[a], vis[a])
+        w = robust_weights(dist, huber, trim)
+        cov = np.full((3, 3), np.inf)
+        if w.sum() >= 3:
+            _, c, A, s2 = gauss_newton_step(points, q, n, w, beta)
+            lever = np.asarray(t) - c
+            G = np.array([[1.0, 0.0, -lever[1]], [0.0, 1.0, lever[0]], [0.0, 0.0, 1.0]])
+            cov = G @ (s2 * np.linalg.inv(A)) @ G.T
+        its = 0 if iterations is None else iterations[a]
+        t64 = np.asarray(t, dtype=np.float64)
+        fits.append(Fit(resting, float(theta), t64, dist, w, cov, float(frac[a]), its, vis[a]))
+    return fits

@@ -33,16 +33,16 @@ For one detection:
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
-from common.types import FloatArray
+from common.types import BoolArray, FloatArray
 from geometry.transforms import invert_transform, transform_points
 from pose.clamp_model import ClampModel, RestingPose, clamp_model, principal_angle
 from pose.config import FitConfig, RobustConfig
-from pose.icp import Camera, Fit, evaluate_fit, icp, pose_matrix, visible_samples
+from pose.icp import Camera, Fit, evaluate_fit, icp_many, nearest_visible, pose_matrix, visible_samples_batch
 from pose.points import box_points, cluster_labels, largest_cluster, pixel_box
 from pose.records import DepthView, Detection, ObjectPose, Skipped
 from pose.support import RAIL_PLANE, TABLE_PLANE, Plane, known_support_height, known_support_mask
@@ -84,14 +84,55 @@ def near_surface_start(
     ``t = c_points - c_visible(R, t)``, iterated ``rounds`` times because what is visible
     depends (a little) on where the clamp stands.
     """
+    return near_surface_starts(P, model, resting, np.array([theta]), cam, rounds)[0]
+
+
+def near_surface_starts(
+    P: FloatArray, model: ClampModel, resting: RestingPose, thetas: FloatArray, cam: Camera, rounds: int = 1
+) -> FloatArray:
+    """:func:`near_surface_start` for every yaw of ``thetas`` (b,) (rad) at once; origins (b, 2)."""
     centre = trimmed_centre(P)[:2]
-    t = centre.copy()
+    t = np.repeat(centre[None], len(thetas), axis=0)
     for _ in range(rounds):
-        T = pose_matrix(resting, theta, t)
-        vis, _ = visible_samples(model, T, cam, None, 0.0)
-        pts = model.points[vis] if vis.sum() >= 3 else model.points
-        t = centre - (pts @ T[:3, :3].T)[:, :2].mean(axis=0)
+        Ts = np.stack([pose_matrix(resting, float(th), ti) for th, ti in zip(thetas, t)])
+        vis, _ = visible_samples_batch(model, Ts, cam, None, 0.0)
+        for i, T in enumerate(Ts):
+            pts = model.points[vis[i]] if vis[i].sum() >= 3 else model.points
+            t[i] = centre - (pts @ T[:3, :3].T)[:, :2].mean(axis=0)
     return t
+
+
+class Start(NamedTuple):
+    """A hypothesis before ICP: resting pose, yaw (rad) and origin x, y (2,) in the support frame (m)."""
+
+    resting: RestingPose
+    theta: float
+    t: FloatArray
+    visible: BoolArray  # (m,) the model samples visible at this pose
+
+
+def start_scores(
+    P: FloatArray,
+    model: ClampModel,
+    resting: RestingPose,
+    thetas: FloatArray,
+    ts: FloatArray,
+    cam: Camera,
+    depth: FloatArray,
+    cfg: FitConfig,
+) -> tuple[list[float], BoolArray]:
+    """:func:`fit_score` of :func:`~pose.icp.evaluate_fit` at each start (b,), the score only, and visibility (b, m).
+
+    Distances beyond ``truncate`` count as ``truncate``, so the search for them stops there.
+    """
+    Ts = np.stack([pose_matrix(resting, float(th), t) for th, t in zip(thetas, ts)])
+    vis, frac = visible_samples_batch(model, Ts, cam, depth, cfg.free_space_tolerance)
+    scores = []
+    for i, T in enumerate(Ts):
+        R, p = T[:3, :3], T[:3, 3]
+        dist, _ = nearest_visible(model, (P - p) @ R, vis[i], cfg.truncate)
+        scores.append(float(np.mean(np.minimum(dist, cfg.truncate))) + cfg.free_space_weight * float(frac[i]))
+    return scores, vis
 
 
 def fit_score(fit: Fit, cfg: FitConfig) -> float:
@@ -155,6 +196,23 @@ def _promising(starts: list[Any], cfg: FitConfig) -> list[Any]:
     return [starts[i] for i in chosen]
 
 
+def _refine(
+    starts: list[Any], model: ClampModel, depth: FloatArray, iterations: int, cfg: FitConfig, kw: dict[str, Any]
+) -> list[tuple[float, Fit, FloatArray, FloatArray, Camera]]:
+    """ICP from each ``(score, start or fit, T_base_support, P, camera)``, side by side per support plane; in order."""
+    out: list[Any] = [None] * len(starts)
+    groups: dict[int, list[int]] = {}
+    for i, s in enumerate(starts):
+        groups.setdefault(id(s[3]), []).append(i)
+    for idx in groups.values():
+        _, _, Tb, P, cam = starts[idx[0]]
+        poses = [(starts[i][1].resting, starts[i][1].theta, starts[i][1].t) for i in idx]
+        vis = [starts[i][1].visible for i in idx]
+        for i, f in zip(idx, icp_many(P, model, poses, cam, depth, iterations, visible=vis, **kw)):
+            out[i] = (fit_score(f, cfg), f, Tb, P, cam)
+    return out
+
+
 def estimate_robust(
     det: Detection, index: int, view: DepthView, cfg: RobustConfig, method: str
 ) -> ObjectPose | Skipped:
@@ -174,36 +232,38 @@ def estimate_robust(
         "beta": fcfg.beta,
         "see_through_tolerance": fcfg.free_space_tolerance,
     }
-    starts: list[tuple[float, Fit, FloatArray, FloatArray, Camera]] = []  # score, fit, T_base_support, P, camera
+    starts: list[tuple[float, Start, FloatArray, FloatArray, Camera]] = []  # score, start, T_base_support, P, camera
+    frames: dict[int, tuple[FloatArray, FloatArray, Camera, float]] = {}  # by plane: T_base_support, P, cam, axis
     for resting in hypotheses_for(det.category_id if fcfg.trust_category else 0, model):
         plane = RAIL_PLANE if resting.in_hole else _known_plane(centre)
-        T_base_support = plane.frame(centre)
-        P = transform_points(invert_transform(T_base_support), pts)
-        cam = Camera(view.K, view.width, view.height, view.T_camera_base @ T_base_support)
-        axis = principal_angle(P[:, :2])
+        if id(plane) not in frames:
+            T_base_support = plane.frame(centre)
+            P = transform_points(invert_transform(T_base_support), pts)
+            cam = Camera(view.K, view.width, view.height, view.T_camera_base @ T_base_support)
+            frames[id(plane)] = (T_base_support, P, cam, principal_angle(P[:, :2]))
+        T_base_support, P, cam, axis = frames[id(plane)]
         if resting.in_hole and not fcfg.icp:
             # 5. the lever end is higher: the x axis points where the points rise
             thetas = [axis if height_profile_sign(P, axis) > 0 else axis + np.pi]
         else:
             alpha = axis - model.footprint_axis(resting)
             thetas = [alpha + 2.0 * np.pi * k / fcfg.yaw_offsets for k in range(fcfg.yaw_offsets)]
-        for theta in thetas:
-            t = near_surface_start(P, model, resting, theta, cam)
-            fit = evaluate_fit(P, model, resting, theta, t, cam, view.depth, **kw)
-            starts.append((fit_score(fit, fcfg), fit, T_base_support, P, cam))
+        th = np.asarray(thetas, dtype=np.float64)
+        ts = near_surface_starts(P, model, resting, th, cam)
+        scores, vis = start_scores(P, model, resting, th, ts, cam, view.depth, fcfg)
+        for theta, t, score, v in zip(thetas, ts, scores, vis):
+            starts.append((score, Start(resting, float(theta), t, v), T_base_support, P, cam))
     # 6. ICP from the most promising starts, then the best fit wins
     starts.sort(key=lambda s: s[0])
-    ranked = starts[:2]
-    if fcfg.icp:
-        coarse = []
-        for _, f, Tb, P, cam in _promising(starts, fcfg):
-            f = icp(P, model, f.resting, f.theta, f.t, cam, view.depth, fcfg.coarse_iterations, **kw)
-            coarse.append((fit_score(f, fcfg), f, Tb, P, cam))
+    ranked: list[tuple[float, Fit, FloatArray, FloatArray, Camera]] = []
+    if not fcfg.icp:
+        for score, st, Tb, P, cam in starts[:2]:
+            fit = evaluate_fit(P, model, st.resting, st.theta, st.t, cam, view.depth, **kw)
+            ranked.append((score, fit, Tb, P, cam))
+    else:
+        coarse = _refine(_promising(starts, fcfg), model, view.depth, fcfg.coarse_iterations, fcfg, kw)
         coarse.sort(key=lambda s: s[0])
-        ranked = []
-        for _, f, Tb, P, cam in coarse[: fcfg.keep]:
-            f = icp(P, model, f.resting, f.theta, f.t, cam, view.depth, fcfg.fine_iterations, **kw)
-            ranked.append((fit_score(f, fcfg), f, Tb, P, cam))
+        ranked = _refine(coarse[: fcfg.keep], model, view.depth, fcfg.fine_iterations, fcfg, kw)
         ranked.sort(key=lambda s: s[0])
     best_score, fit, T_base_support, P, _ = ranked[0]
     second = ranked[1][0] if len(ranked) > 1 else float("inf")
