@@ -26,6 +26,10 @@ from typing import Any
 
 import cv2
 import numpy as np
+from starlette.applications import Starlette
+from starlette.requests import Request
+from starlette.responses import FileResponse, JSONResponse, Response
+from starlette.routing import Route
 
 from common.errors import InputError
 from recorder.config import RecorderConfig
@@ -131,65 +135,43 @@ def state_of(rec: DemoRecorder, view: LiveView, sim: SimThread) -> dict[str, Any
     return {**rec.snapshot(), "log": rec.display.recent(60), **extra, "error": sim.error}
 
 
-def build_app(rec: DemoRecorder, view: LiveView, sim: SimThread) -> Any:
-    """The Starlette application of one recorder."""
-    from starlette.applications import Starlette
-    from starlette.requests import Request
-    from starlette.responses import FileResponse, JSONResponse, Response
-    from starlette.routing import Route
+class Api:
+    """The HTTP handlers of one recorder (the routes are in :func:`build_app`).
 
-    held: set[str] = set()
-    last_seq: list[float] = [-1.0]
-    mapping = rec.cfg.mapping
+    ``held`` is the set of hand keys held now; ``last_seq`` the newest ``POST /keys`` clock seen.
+    """
 
-    async def body(request: Request) -> dict[str, Any]:
-        try:
-            data = json.loads(await request.body())
-        except (json.JSONDecodeError, UnicodeDecodeError):
-            raise InputError("the body must be a JSON object") from None
-        if not isinstance(data, dict):
-            raise InputError("the body must be a JSON object")
-        return data
+    def __init__(self, rec: DemoRecorder, view: LiveView, sim: SimThread) -> None:
+        self.rec, self.view, self.sim = rec, view, sim
+        self.mapping = rec.cfg.mapping
+        self.held: set[str] = set()
+        self.last_seq = -1.0
 
-    def event_response(event: Any, source: str) -> JSONResponse:
-        if not isinstance(event, str) or event not in EVENTS:
-            return JSONResponse(
-                {"ok": False, "message": f"unknown event {event!r}; expected one of {', '.join(EVENTS)}"}, 400
-            )
-        reply: queue.Queue[tuple[bool, str]] = queue.Queue()
-        rec.submit(Command(source, event=event, reply=reply))
-        try:
-            ok, message = reply.get(timeout=REPLY_TIMEOUT)
-        except queue.Empty:
-            return JSONResponse({"ok": False, "message": "the simulation did not answer"}, 503)
-        return JSONResponse({"ok": ok, "message": message, "state": rec.snapshot()}, 200 if ok else 409)
-
-    async def index(request: Request) -> Response:
+    async def index(self, request: Request) -> Response:
         return FileResponse(STATIC / "index.html")
 
-    async def state(request: Request) -> Response:
-        return JSONResponse(state_of(rec, view, sim))
+    async def state(self, request: Request) -> Response:
+        return JSONResponse(state_of(self.rec, self.view, self.sim))
 
-    async def frame(request: Request) -> Response:
-        if not view.jpeg:
+    async def frame(self, request: Request) -> Response:
+        if not self.view.jpeg:
             return JSONResponse({"message": "no camera frame yet"}, 503)
-        return Response(
-            view.jpeg, media_type="image/jpeg", headers={"X-Frame": str(view.frame), "Cache-Control": "no-store"}
-        )
+        headers = {"X-Frame": str(self.view.frame), "Cache-Control": "no-store"}
+        return Response(self.view.jpeg, media_type="image/jpeg", headers=headers)
 
-    async def get_mapping(request: Request) -> Response:
-        return JSONResponse({"mapping": mapping.to_dict(), "events": list(EVENTS)})
+    async def get_mapping(self, request: Request) -> Response:
+        return JSONResponse({"mapping": self.mapping.to_dict(), "events": list(EVENTS)})
 
-    async def event(request: Request) -> Response:
+    async def event(self, request: Request) -> Response:
         try:
-            data = await body(request)
+            data = await json_body(request)
         except InputError as err:
             return JSONResponse({"ok": False, "message": str(err)}, 400)
-        return event_response(data.get("event"), "gui")
+        return self.event_response(data.get("event"), "gui")
 
-    async def hand(request: Request) -> Response:
+    async def hand(self, request: Request) -> Response:
         try:
-            data = await body(request)
+            data = await json_body(request)
             if set(data) - {"force", "torque"}:
                 raise InputError(f"hand takes force and torque, got {sorted(data)}")
             parts = [np.asarray(data.get(k, [0, 0, 0]), dtype=np.float64) for k in ("force", "torque")]
@@ -197,52 +179,80 @@ def build_app(rec: DemoRecorder, view: LiveView, sim: SimThread) -> Any:
                 raise InputError("force and torque must be lists of 3 finite numbers")
         except (InputError, ValueError, TypeError) as err:
             return JSONResponse({"ok": False, "message": str(err)}, 400)
-        rec.submit(Command("gui", hand=Hand(wrench=np.concatenate(parts))))
+        self.rec.submit(Command("gui", hand=Hand(wrench=np.concatenate(parts))))
         return JSONResponse({"ok": True})
 
-    async def key(request: Request) -> Response:
+    async def key(self, request: Request) -> Response:
         try:
-            data = await body(request)
+            data = await json_body(request)
         except InputError as err:
             return JSONResponse({"ok": False, "message": str(err)}, 400)
         k, down = str(data.get("key", "")).lower(), bool(data.get("down", True))
-        if k in mapping.keys_hand:
+        if k in self.mapping.keys_hand:
             if down:
-                held.add(k)
+                self.held.add(k)
             else:
-                held.discard(k)
-            rec.submit(Command("keyboard", hand=Hand(wrench=key_wrench(held, mapping))))
-            return JSONResponse({"ok": True, "held": sorted(held)})
-        if k in mapping.keys_event:
-            if not down:
-                return JSONResponse({"ok": True})
-            return event_response(mapping.keys_event[k], "keyboard")
+                self.held.discard(k)
+            return self.hand_keys()
+        if k in self.mapping.keys_event:
+            return self.event_response(self.mapping.keys_event[k], "keyboard") if down else JSONResponse({"ok": True})
         return JSONResponse({"ok": False, "message": f"key {k!r} is not mapped"}, 400)
 
-    async def keys(request: Request) -> Response:
+    async def keys(self, request: Request) -> Response:
         # the page's hand keys: the whole held set, numbered, so that a late request never undoes a newer one
         try:
-            data = await body(request)
+            data = await json_body(request)
             seq, names = data.get("seq"), data.get("held")
             if isinstance(seq, bool) or not isinstance(seq, (int, float)) or not isinstance(names, list):
                 raise InputError('expected {"seq": N, "held": [keys]}')
-            unknown = [k for k in names if k not in mapping.keys_hand]
+            unknown = [k for k in names if k not in self.mapping.keys_hand]
             if unknown:
                 raise InputError(f"keys {unknown} do not drive the hand")
         except InputError as err:
             return JSONResponse({"ok": False, "message": str(err)}, 400)
-        if seq > last_seq[0]:
-            last_seq[0] = seq
-            held.clear()
-            held.update(names)
-            rec.submit(Command("keyboard", hand=Hand(wrench=key_wrench(held, mapping))))
-        return JSONResponse({"ok": True, "held": sorted(held)})
+        if seq <= self.last_seq:
+            return JSONResponse({"ok": True, "held": sorted(self.held)})
+        self.last_seq = seq
+        self.held = set(names)
+        return self.hand_keys()
 
-    routes = [Route("/", index), Route("/state", state), Route("/frame.jpg", frame), Route("/mapping", get_mapping)]
-    routes += [
-        Route(path, fn, methods=["POST"])
-        for path, fn in (("/event", event), ("/hand", hand), ("/key", key), ("/keys", keys))
-    ]
+    def hand_keys(self) -> JSONResponse:
+        """Send the wrench of the held keys to the hand."""
+        self.rec.submit(Command("keyboard", hand=Hand(wrench=key_wrench(self.held, self.mapping))))
+        return JSONResponse({"ok": True, "held": sorted(self.held)})
+
+    def event_response(self, event: Any, source: str) -> JSONResponse:
+        """Submit ``event`` and wait for the simulation's answer: 200 done, 409 refused, 400 unknown."""
+        if not isinstance(event, str) or event not in EVENTS:
+            message = f"unknown event {event!r}; expected one of {', '.join(EVENTS)}"
+            return JSONResponse({"ok": False, "message": message}, 400)
+        reply: queue.Queue[tuple[bool, str]] = queue.Queue()
+        self.rec.submit(Command(source, event=event, reply=reply))
+        try:
+            ok, message = reply.get(timeout=REPLY_TIMEOUT)
+        except queue.Empty:
+            return JSONResponse({"ok": False, "message": "the simulation did not answer"}, 503)
+        return JSONResponse({"ok": ok, "message": message, "state": self.rec.snapshot()}, 200 if ok else 409)
+
+
+async def json_body(request: Request) -> dict[str, Any]:
+    """The request's JSON object; InputError otherwise."""
+    try:
+        data = json.loads(await request.body())
+    except (json.JSONDecodeError, UnicodeDecodeError):
+        raise InputError("the body must be a JSON object") from None
+    if not isinstance(data, dict):
+        raise InputError("the body must be a JSON object")
+    return data
+
+
+def build_app(rec: DemoRecorder, view: LiveView, sim: SimThread) -> Starlette:
+    """The Starlette application of one recorder."""
+    api = Api(rec, view, sim)
+    routes = [Route("/", api.index), Route("/state", api.state), Route("/frame.jpg", api.frame)]
+    routes.append(Route("/mapping", api.get_mapping))
+    for path, fn in (("/event", api.event), ("/hand", api.hand), ("/key", api.key), ("/keys", api.keys)):
+        routes.append(Route(path, fn, methods=["POST"]))
     return Starlette(routes=routes)
 
 
