@@ -79,6 +79,8 @@ train-detector: dataset
 		$$(test -f runs/detector/last.pt && echo --resume)
 	mkdir -p detector/weights
 	cp runs/detector/best.pt runs/detector/metrics.csv runs/detector/args.json runs/detector/curves.png detector/weights/
+	# the ONNX twin Detector.load() runs on a CPU; export_onnx writes it only if it matches PyTorch (parity check)
+	$(PY) -m detector export --weights detector/weights/best.pt --out detector/weights/best.onnx --overwrite
 
 demo: setup
 	$(PY) -m demo

@@ -1,9 +1,11 @@
 """Detector figures, all measured in this one run on this machine.
 
 1. model: parameters and FLOPs at 640x480, batch 1 (torch's FlopCounterMode: 2 FLOPs per multiply-add);
-2. CPU inference latency at batch 1, 640x480 (median of ``--runs`` after warm-up): the network in
-   PyTorch (BN fused, channels-last), the exported ONNX graph in onnxruntime, and the whole
-   ``Detector.detect`` call (letterbox + network + NMS) on a 640x480 image with either backend;
+2. CPU inference latency at batch 1, 640x480 (median of ``--runs`` after warm-up, the variants
+   taking turns): the network alone in PyTorch (BN fused, channels-last) and in onnxruntime (the
+   exported graph, uint8 input), and the whole ``Detector.detect`` call (letterbox + network + NMS)
+   on real 640x480 images (``--data``, else drawn ones) for the backend ``Detector.load()`` picks
+   for ``--weights`` (its ONNX twin when it matches) beside the forced PyTorch backend;
 3. training throughput in images/s: optimiser steps (forward, loss with assignment, backward,
    AdamW, EMA) at the default 640x480 and batch, fed by the real data pipeline (mosaic and
    colour augmentation, ``--workers`` loader processes), on ``--train-data`` (default
@@ -12,11 +14,13 @@
    AP_small, AR100, per class), when both exist; otherwise it says what is missing.
 
 Targets (issue 5): AP50 >= 0.95 and AP >= 0.75 on a held-out split rendered with another seed,
-inference <= 25 ms per image on 2 cores.  The load average is printed because other processes
+inference <= 25 ms per image on 2 cores; issue 14: ``detect`` end to end <= 20 ms median at batch 1 on
+2 threads.  The load average is printed because other processes
 on a shared machine slow every figure down.
 
 Usage: ``.venv/bin/python bench/detector.py [--weights detector/weights/best.pt]
-[--data data/clamps-heldout --split test] [--threads 2] [--runs 50] [--train-data DIR]``
+[--data data/clamps-heldout --split test] [--threads 2] [--runs 50] [--train-data DIR]
+[--only model training latency accuracy]``
 """
 
 from __future__ import annotations
@@ -28,7 +32,7 @@ import statistics
 import sys
 import tempfile
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
@@ -39,6 +43,7 @@ import torch  # noqa: E402
 from torch.utils.flop_counter import FlopCounterMode  # noqa: E402
 
 from common.cli import Parser, nonnegative_int, positive_int, run  # noqa: E402
+from common.images import UnreadableImage  # noqa: E402
 from dataset import Category, DatasetError, read_split  # noqa: E402
 from detector.checkpoint import load_checkpoint, make_checkpoint, net_from_checkpoint  # noqa: E402
 from detector.config import (  # noqa: E402
@@ -50,26 +55,15 @@ from detector.config import (  # noqa: E402
 )
 from detector.data import TrainDataset, collate  # noqa: E402
 from detector.evaluate import evaluate_split, format_metrics  # noqa: E402
-from detector.export import export_onnx, onnx_session  # noqa: E402
-from detector.inference import DEFAULT_WEIGHTS, Detector  # noqa: E402
+from detector.export import export_onnx  # noqa: E402
+from detector.inference import DEFAULT_WEIGHTS, Detector, OnnxNet  # noqa: E402
 from detector.loss import DetectionLoss  # noqa: E402
 from detector.model import DecodedNet, YoloNet, count_parameters, fuse_batchnorm  # noqa: E402
 from detector.toyset import draw_scene, write_toyset  # noqa: E402
 from detector.train import ModelEma, param_groups  # noqa: E402
 
 W, H = 640, 480
-
-
-def median_ms(fn, runs: int, warmup: int = 10) -> tuple[float, float]:
-    """Median and 90th percentile wall time of ``fn()`` in ms."""
-    for _ in range(warmup):
-        fn()
-    times = []
-    for _ in range(runs):
-        t = time.perf_counter()
-        fn()
-        times.append((time.perf_counter() - t) * 1e3)
-    return statistics.median(times), float(np.percentile(times, 90))
+SECTIONS = ("model", "training", "latency", "accuracy")
 
 
 def network(weights: Path | None) -> tuple[YoloNet, tuple[Category, ...], str]:
@@ -91,32 +85,83 @@ def bench_model(net: YoloNet) -> None:
     print(f"FLOPs at {W}x{H}        {counter.get_total_flops() / 1e9:.2f} G (batch 1, decode included, no NMS)")
 
 
-def bench_latency(net: YoloNet, cats: tuple[Category, ...], runs: int, threads: int, tmp: Path) -> None:
+def interleaved_ms(
+    fns: dict[str, Callable[[int], object]], runs: int, warmup: int = 3
+) -> dict[str, tuple[float, float]]:
+    """Median and 90th percentile wall time in ms of each ``fn(k)``, the functions taking turns (A B, B A, ...).
+
+    Taking turns spreads the load of other processes over all of them alike, so their ratio means something.
+    """
+    names = list(fns)
+    for k in range(warmup):
+        for name in names:
+            fns[name](k)
+    times: dict[str, list[float]] = {name: [] for name in names}
+    for k in range(runs):
+        for name in names if k % 2 == 0 else names[::-1]:
+            t = time.perf_counter()
+            fns[name](k)
+            times[name].append((time.perf_counter() - t) * 1e3)
+    return {n: (statistics.median(v), float(np.percentile(v, 90))) for n, v in times.items()}
+
+
+def latency_images(data: Path, split_name: str, count: int = 24) -> tuple[list[np.ndarray], str]:
+    """Up to ``count`` 640x480 images of the held-out split (real renders), else drawn scenes."""
+    try:
+        split = read_split(data, split_name)
+        images = [im.rgb() for im in split.images[:count]]
+        images = [im for im in images if im.shape[:2] == (H, W)]
+        if images:
+            return images, f"{len(images)} images of {data} split {split_name}"
+    except (DatasetError, UnreadableImage):
+        pass
+    rng = np.random.default_rng(0)
+    return [draw_scene(rng, W, H, (3, 6))[0] for _ in range(count)], f"{count} drawn {W}x{H} scenes"
+
+
+def bench_latency(
+    net: YoloNet,
+    cats: tuple[Category, ...],
+    runs: int,
+    threads: int,
+    tmp: Path,
+    weights: Path,
+    images: list[np.ndarray],
+) -> None:
     x = torch.rand(1, 3, H, W)
     state = {k: v.clone() for k, v in net.state_dict().items()}
     torch_net = fuse_batchnorm(_clone(net, state)).to(memory_format=torch.channels_last)
     graph = DecodedNet(torch_net, H, W).eval()
     xc = x.contiguous(memory_format=torch.channels_last)
-    with torch.inference_mode():
-        med, p90 = median_ms(lambda: graph(xc), runs)
-    print(f"PyTorch  batch 1 {W}x{H}  {med:6.1f} ms median ({p90:.1f} ms p90), {threads} threads")
     ckpt_path = tmp / "bench.pt"
     torch.save(make_checkpoint(net, state, cats, (W, H), PostprocessConfig()), ckpt_path)
     report = export_onnx(ckpt_path, tmp / "bench.onnx")
-    sess = onnx_session(str(tmp / "bench.onnx"), threads)
-    feed = {"images": x.numpy()}
-    med, p90 = median_ms(lambda: sess.run(None, feed), runs)
+    sess = OnnxNet(tmp / "bench.onnx", threads).session
+    feed = {"images": images[0][None]}  # the graph takes the uint8 canvas (1, H, W, 3) and divides by 255 itself
+    with torch.inference_mode():
+        net_ms = interleaved_ms({"torch": lambda k: graph(xc), "onnx": lambda k: sess.run(None, feed)}, runs)
+    med, p90 = net_ms["torch"]
+    print(f"network, PyTorch       {med:6.1f} ms median ({p90:.1f} ms p90), batch 1 {W}x{H}, {threads} threads")
+    med, p90 = net_ms["onnx"]
     print(
-        f"ONNX Runtime {ort.__version__} {med:6.1f} ms median ({p90:.1f} ms p90), {threads} threads "
+        f"network, ONNX Runtime {ort.__version__} {med:6.1f} ms median ({p90:.1f} ms p90), {threads} threads "
         f"(export parity: {report['max_abs_diff_boxes']:.1e} boxes, {report['max_abs_diff_scores']:.1e} scores)"
     )
-    image, _ = draw_scene(np.random.default_rng(0), W, H, (3, 6))
-    for name, det in (
-        ("PyTorch", Detector(_clone(net, state), cats, (W, H), PostprocessConfig())),
-        ("ONNX Runtime", Detector.load(tmp / "bench.onnx")),
-    ):
-        med, p90 = median_ms(lambda d=det: d.detect(image), runs)
-        print(f"Detector.detect, {name:<12} {med:6.1f} ms median ({p90:.1f} ms p90), letterbox + network + NMS")
+    # end to end as a user calls it: the shipped weights (or these) through Detector.load(), which picks the backend
+    source = weights if weights.is_file() else ckpt_path
+    picked = Detector.load(source, "cpu")
+    forced = Detector.load(source, "cpu", backend="torch")
+    e2e = interleaved_ms(
+        {
+            "picked": lambda k: picked.detect(images[k % len(images)]),
+            "torch": lambda k: forced.detect(images[k % len(images)]),
+        },
+        runs,
+    )
+    for label, key in ((f"Detector.load() -> {picked.backend}", "picked"), ("backend='torch'", "torch")):
+        med, p90 = e2e[key]
+        print(f"Detector.detect, {label:<24} {med:6.1f} ms median ({p90:.1f} ms p90), letterbox + network + NMS")
+    print(f"  (end to end on {len(images)} images of {source.name}'s input size, taking turns; target <= 20 ms)")
 
 
 def _clone(net: YoloNet, state: dict[str, torch.Tensor]) -> YoloNet:
@@ -209,6 +254,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "--workers", type=nonnegative_int, default=TrainConfig().workers, help="loader processes, 0: in this one"
     )
     p.add_argument("--train-iters", type=positive_int, default=6, help="timed optimiser steps (6)")
+    p.add_argument("--only", nargs="+", choices=SECTIONS, default=list(SECTIONS), help="sections to run (default: all)")
     return run(p.prog, bench, p.parse_args(argv))
 
 
@@ -226,12 +272,18 @@ def bench(a: argparse.Namespace) -> int:
     print(f"software                torch {torch.__version__}, onnxruntime {ort.__version__}, numpy {np.__version__}")
     net, cats, what = network(a.weights)
     print(f"network                 {what}")
-    bench_model(net)
+    if "model" in a.only:
+        bench_model(net)
     with tempfile.TemporaryDirectory() as tmp:
         # training first: its loader workers are forked, which is unsafe once onnxruntime's thread pool runs
-        bench_training(a.train_data, a.workers, a.train_iters, Path(tmp))
-        bench_latency(net, cats, a.runs, a.threads, Path(tmp))
-    bench_accuracy(a.weights, a.data, a.split, a.threads)
+        if "training" in a.only:
+            bench_training(a.train_data, a.workers, a.train_iters, Path(tmp))
+        if "latency" in a.only:
+            images, where = latency_images(a.data, a.split)
+            print(f"latency images          {where}")
+            bench_latency(net, cats, a.runs, a.threads, Path(tmp), a.weights, images)
+    if "accuracy" in a.only:
+        bench_accuracy(a.weights, a.data, a.split, a.threads)
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"load average at the end {load:.2f}")
     return 0

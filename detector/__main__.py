@@ -306,7 +306,8 @@ def cmd_export(a: argparse.Namespace) -> int:
     imgsz = a.imgsz
     report = export_onnx(a.weights, a.out, imgsz, a.opset)
     log.info(
-        "wrote %s (%d bytes, input Bx3x%dx%d); onnxruntime vs PyTorch max abs diff: boxes %.2e (%.2e px), scores %.2e",
+        "wrote %s (%d bytes, input uint8 Bx%dx%dx3); onnxruntime vs PyTorch max abs diff: boxes %.2e (%.2e px), "
+        "scores %.2e",
         a.out,
         report["bytes"],
         report["imgsz"][1],

@@ -18,6 +18,7 @@ A checkpoint is a ``torch.save`` dict of plain types and tensors (loadable with
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import asdict
 from pathlib import Path
 from typing import Any
@@ -30,6 +31,10 @@ from detector.config import DetectorError, ModelConfig, PostprocessConfig, confi
 from detector.model import YoloNet
 
 FORMAT = "tidybot-detector/1"
+ONNX_INPUT = "uint8 NHWC RGB"
+"""``input`` metadata of the ONNX models ``detector.export`` writes: the letterboxed canvas (B, H, W, 3) as it is.
+
+Older exports carry no ``input`` key and take float32 (B, 3, H, W) in [0, 1]."""
 
 
 def atomic_torch_save(path: Path, obj: Any) -> None:
@@ -79,6 +84,11 @@ def load_checkpoint(path: str | Path) -> dict[str, Any]:
         if key not in ckpt:
             raise DetectorError(f"{path}: checkpoint lacks {key!r}")
     return ckpt
+
+
+def file_sha256(path: str | Path) -> str:
+    """Hex SHA-256 of a file's bytes: what an exported ONNX model records of the checkpoint it came from."""
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
 def categories_of(ckpt: dict[str, Any]) -> tuple[Category, ...]:

@@ -1,11 +1,13 @@
 """ONNX export of the decoded network, checked against PyTorch with onnxruntime.
 
 The exported graph is :class:`detector.model.DecodedNet` at a fixed input size
-(the checkpoint's training size unless asked otherwise), batch dynamic, written by
-PyTorch's ``torch.export``-based exporter (``dynamo=True``; it needs ``onnxscript``;
-opset 18 is its own, an older one is a version conversion):
+(the checkpoint's training size unless asked otherwise), batch dynamic, behind
+the input conversion ``x = images / 255`` (NHWC -> NCHW), written by PyTorch's
+``torch.export``-based exporter (``dynamo=True``; it needs ``onnxscript``; opset
+18 is its own, an older one is a version conversion):
 
-    input   images  float32 (B, 3, H, W), RGB in [0, 1], letterboxed (grey 114 borders)
+    input   images  uint8 (B, H, W, 3), RGB, letterboxed (grey 114 borders): the canvas of
+                    ``detector.augment.letterbox`` as it is, so that no conversion runs outside the graph
     output  boxes   float32 (B, N, 4) xyxy in units of the input size: (x1 / W, y1 / H, x2 / W, y2 / H)
             scores  float32 (B, N, C) class probabilities, class k = k-th category by id
 
@@ -15,9 +17,13 @@ of two correct runtimes can differ by more than 1e-4 in the last bits.
 
 NMS is left to the caller (``torchvision.ops.batched_nms`` or any other).
 The class list, input size and thresholds go into the model's metadata
-(``categories``, ``imgsz``, ``post``).  The file is only written if
-onnxruntime's outputs match PyTorch's within ``atol`` on a drawn scene and on
-uniform noise.
+(``categories``, ``imgsz``, ``post``), with ``input`` (the layout above) and
+``checkpoint_sha256``, the SHA-256 of the checkpoint file it was exported from:
+``Detector.load`` uses an ONNX model beside a checkpoint only when that matches.
+The exporter's per-node debug metadata (Python stack traces, FX names) is
+dropped: it is a tenth of the file and names local paths.  The file is only
+written if onnxruntime's outputs match PyTorch's within ``atol`` on a drawn
+scene and on uniform noise.
 """
 
 from __future__ import annotations
@@ -33,10 +39,21 @@ import torch
 
 from common.files import write_bytes_atomic
 from detector.augment import letterbox
-from detector.checkpoint import categories_of, load_checkpoint, net_from_checkpoint
+from detector.checkpoint import ONNX_INPUT, categories_of, file_sha256, load_checkpoint, net_from_checkpoint
 from detector.config import DetectorError
 from detector.model import DecodedNet, check_input_size, fuse_batchnorm
 from detector.toyset import draw_scene
+
+
+class Uint8Input(torch.nn.Module):
+    """``graph(images.permute(0, 3, 1, 2) / 255)``: the exported graph takes the letterboxed uint8 canvas as it is."""
+
+    def __init__(self, graph: DecodedNet) -> None:
+        super().__init__()
+        self.decoded = graph
+
+    def forward(self, images: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        return self.decoded(images.permute(0, 3, 1, 2).float() / 255.0)  # type: ignore[no-any-return]
 
 
 def onnx_session(model: bytes | str, threads: int = 0) -> ort.InferenceSession:
@@ -49,12 +66,12 @@ def onnx_session(model: bytes | str, threads: int = 0) -> ort.InferenceSession:
 
 
 def parity_inputs(imgsz: tuple[int, int], seed: int = 0) -> np.ndarray:
-    """Two check inputs (2, 3, H, W) in [0, 1]: a letterboxed drawn scene and uniform noise."""
+    """Two check inputs, uint8 (2, H, W, 3): a letterboxed drawn scene and uniform noise."""
     rng = np.random.default_rng(seed)
     scene, _ = draw_scene(rng, 640, 480, (3, 6))
     canvas, _, _, _ = letterbox(scene, imgsz)
-    noise = rng.uniform(0, 1, (imgsz[1], imgsz[0], 3))
-    return np.stack([canvas / 255.0, noise]).transpose(0, 3, 1, 2).astype(np.float32)
+    noise = rng.integers(0, 256, (imgsz[1], imgsz[0], 3), dtype=np.uint8)
+    return np.stack([canvas, noise])
 
 
 def export_onnx(
@@ -62,10 +79,11 @@ def export_onnx(
 ) -> dict[str, Any]:
     """Export ``weights`` to ``out`` (atomic); returns the parity report (max abs differences, sizes)."""
     ckpt = load_checkpoint(weights)
+    sha = file_sha256(weights)
     net = fuse_batchnorm(net_from_checkpoint(ckpt, str(weights)).eval())
     w, h = imgsz or tuple(int(v) for v in ckpt["imgsz"])
     check_input_size(w, h)
-    graph = DecodedNet(net, h, w, normalized=True).eval()
+    graph = Uint8Input(DecodedNet(net, h, w, normalized=True)).eval()
     x = torch.from_numpy(parity_inputs((w, h)))
     # the example batch is 2, not 1: torch.export specialises a dimension whose example size is 1
     program = torch.onnx.export(
@@ -87,7 +105,11 @@ def export_onnx(
         "imgsz": json.dumps([w, h]),
         "post": json.dumps(ckpt["post"]),
         "strides": json.dumps(list(net.strides)),
+        "input": ONNX_INPUT,
+        "checkpoint_sha256": sha,
     }
+    for node in model.graph.node:
+        del node.metadata_props[:]
     for key, value in meta.items():
         entry = model.metadata_props.add()
         entry.key, entry.value = key, value
@@ -104,6 +126,7 @@ def export_onnx(
         "anchors": int(ref_boxes.shape[1]),
         "opset": opset,
         "bytes": len(data),
+        "checkpoint_sha256": sha,
     }
     worst = max(
         float(np.abs(got_boxes - ref_boxes.numpy()).max()), float(np.abs(got_scores - ref_scores.numpy()).max())

@@ -17,7 +17,7 @@ from tests.conftest import REPO
 PACKAGES = (
     "common", "geometry", "sim", "dataset", "datagen", "detector", "calibration", "pose", "learning", "demo", "recorder"
 )  # fmt: skip
-SHIPPED = ("best.pt", "args.json", "metrics.csv", "curves.png")
+SHIPPED = ("best.pt", "best.onnx", "args.json", "metrics.csv", "curves.png")
 """Files of detector/weights/, the package data."""
 NOT_SHIPPED = ("tests", "bench", "scripts", "data", "runs", "assets")
 SKIP_TOP = {".venv", ".git", "data", "runs", "build", "dist", "assets"}
@@ -65,7 +65,10 @@ def test_the_wheel_holds_every_package_and_the_shipped_weights_only(built: tuple
     wheel, src = built
     with zipfile.ZipFile(wheel) as z:
         names = z.namelist()
-        assert z.read("detector/weights/best.pt") == (REPO / "detector" / "weights" / "best.pt").read_bytes()
+        for name in ("best.pt", "best.onnx"):
+            assert z.read(f"detector/weights/{name}") == (REPO / "detector" / "weights" / name).read_bytes(), name
+        shipped = sum(z.getinfo(f"detector/weights/{name}").file_size for name in SHIPPED)
+    assert shipped < 10_000_000, f"shipped weights take {shipped} bytes (the limit is 10 MB)"
     for package in PACKAGES:
         assert f"{package}/__init__.py" in names, package
     for name in SHIPPED:
@@ -101,7 +104,7 @@ def test_the_installed_package_finds_its_weights_from_any_folder(built: tuple[Pa
     code = (
         "import detector, detector.inference as i; from pathlib import Path; "
         "d = i.Detector.load(device='cpu'); "
-        "print(Path(detector.__file__).parent, i.DEFAULT_WEIGHTS, d.imgsz, len(d.categories))"
+        "print(Path(detector.__file__).parent, i.DEFAULT_WEIGHTS, d.imgsz, len(d.categories), d.backend)"
     )
     env = {**os.environ, "PYTHONPATH": str(site), "OMP_NUM_THREADS": "1"}
     done = subprocess.run(
@@ -111,4 +114,4 @@ def test_the_installed_package_finds_its_weights_from_any_folder(built: tuple[Pa
     package, weights, *rest = done.stdout.split(" ", 2)
     assert Path(package) == site / "detector"
     assert Path(weights) == site / "detector" / "weights" / "best.pt"
-    assert rest == ["(640, 480) 2\n"]
+    assert rest == ["(640, 480) 2 onnx\n"]

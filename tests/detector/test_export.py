@@ -1,5 +1,6 @@
 from __future__ import annotations
 
+import hashlib
 import json
 from pathlib import Path
 
@@ -20,10 +21,12 @@ def check_parity(weights: Path, out: Path, imgsz: tuple[int, int]) -> float:
     report = export_onnx(weights, out, imgsz)
     assert report["max_abs_diff_boxes"] <= 1e-4 and report["max_abs_diff_scores"] <= 1e-4
     net = net_from_checkpoint(load_checkpoint(weights), str(weights)).eval()
-    x = torch.from_numpy(np.random.default_rng(3).uniform(0, 1, (3, 3, imgsz[1], imgsz[0])).astype(np.float32))
+    # the graph takes the letterboxed uint8 canvas (B, H, W, 3); PyTorch gets it as floats (B, 3, H, W) / 255
+    images = np.random.default_rng(3).integers(0, 256, (3, imgsz[1], imgsz[0], 3), dtype=np.uint8)
+    x = torch.from_numpy(images).permute(0, 3, 1, 2).float() / 255.0
     with torch.no_grad():
         ref_boxes, ref_scores = DecodedNet(net, imgsz[1], imgsz[0], normalized=True)(x)
-    boxes, scores = onnx_session(str(out)).run(None, {"images": x.numpy()})
+    boxes, scores = onnx_session(str(out)).run(None, {"images": images})
     assert boxes.shape == (3, ref_boxes.shape[1], 4) and scores.shape == (3, ref_boxes.shape[1], 2)
     diff = max(np.abs(boxes - ref_boxes.numpy()).max(), np.abs(scores - ref_scores.numpy()).max())
     assert diff <= 1e-4
@@ -39,6 +42,8 @@ def test_onnx_matches_pytorch_and_carries_the_class_list(tmp_path: Path) -> None
     meta = {p.key: p.value for p in onnx.load(str(tmp_path / "m.onnx")).metadata_props}
     assert json.loads(meta["categories"]) == [{"id": 3, "name": "clamp_on_rail"}, {"id": 7, "name": "clamp_off_rail"}]
     assert json.loads(meta["imgsz"]) == [128, 96]
+    assert meta["input"] == "uint8 NHWC RGB"
+    assert meta["checkpoint_sha256"] == hashlib.sha256((tmp_path / "w.pt").read_bytes()).hexdigest()
     with pytest.raises(DetectorError, match="multiples of 32"):
         export_onnx(tmp_path / "w.pt", tmp_path / "bad.onnx", (100, 96))
     assert not (tmp_path / "bad.onnx").exists()

@@ -1,14 +1,21 @@
 from __future__ import annotations
 
+import logging
+import shutil
+from pathlib import Path
+
 import numpy as np
+import onnx
 import pytest
 import torch
 from torchvision.ops import nms
 
+from common.images import read_rgb
 from dataset import Category
 from detector.config import DetectorError, ModelConfig, PostprocessConfig
-from detector.inference import Detector, postprocess
+from detector.inference import DEFAULT_WEIGHTS, Detector, postprocess
 from detector.model import YoloNet
+from tests.conftest import REPO
 
 
 def random_predictions(seed: int, n: int = 400, c: int = 3) -> tuple[torch.Tensor, torch.Tensor]:
@@ -110,3 +117,59 @@ def test_detect_rejects_bad_arrays_with_clear_errors() -> None:
         det.detect(np.zeros((96, 128, 3), np.int64))
     with pytest.raises(DetectorError, match="numpy"):
         det.detect([[1, 2, 3]])
+
+
+@pytest.fixture(scope="module")
+def rendered_image(tmp_path_factory: pytest.TempPathFactory) -> np.ndarray:
+    """A 640x480 SAPIEN render: a held-out image when data/clamps-heldout is there, else one rendered now."""
+    held_out = sorted((REPO / "data" / "clamps-heldout" / "images" / "test").glob("*.png"))
+    if held_out:
+        return read_rgb(held_out[0])
+    from datagen.config import GenConfig
+    from datagen.generate import generate
+    from sim.sampling import SceneConfig
+
+    out = tmp_path_factory.mktemp("render") / "one"
+    scene = SceneConfig(min_clamps=4, max_clamps=6)
+    cfg = GenConfig(scenes=1, views=1, seed=23, splits=(0.0, 0.0, 1.0), depth_noise="none", scene=scene)
+    generate(cfg, out, workers=1)
+    return read_rgb(next((out / "images" / "test").glob("*.png")))
+
+
+def assert_same_detections(a: list, b: list) -> None:
+    assert len(a) == len(b) > 0
+    for (box_a, score_a, id_a), (box_b, score_b, id_b) in zip(a, b):
+        np.testing.assert_allclose(box_a, box_b, atol=1e-3, rtol=0)
+        assert abs(score_a - score_b) < 1e-4 and id_a == id_b
+
+
+def test_the_shipped_weights_run_their_onnx_twin_with_the_detections_of_pytorch(rendered_image: np.ndarray) -> None:
+    auto, pt = Detector.load(device="cpu"), Detector.load(device="cpu", backend="torch")
+    assert auto.backend == "onnx" and pt.backend == "torch"
+    assert auto.categories == pt.categories and auto.imgsz == pt.imgsz and auto.post == pt.post
+    assert_same_detections(auto.detect(rendered_image), pt.detect(rendered_image))
+    # another size goes through the letterbox; the COCO-style per-class output agrees too
+    small = rendered_image[::2, ::2].copy()
+    assert_same_detections(auto.detect(small, agnostic=False), pt.detect(small, agnostic=False))
+
+
+def test_a_stale_or_foreign_onnx_twin_is_ignored(tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
+    weights = tmp_path / "best.pt"
+    shutil.copy(DEFAULT_WEIGHTS, weights)
+    shutil.copy(DEFAULT_WEIGHTS.with_suffix(".onnx"), tmp_path / "best.onnx")
+    assert Detector.load(weights, "cpu").backend == "onnx"  # a byte-identical copy is the same checkpoint
+    model = onnx.load(str(tmp_path / "best.onnx"))
+    entry = next(p for p in model.metadata_props if p.key == "checkpoint_sha256")
+    entry.value = "0" * 64
+    onnx.save(model, str(tmp_path / "best.onnx"))
+    with caplog.at_level(logging.DEBUG, logger="detector.inference"):
+        det = Detector.load(weights, "cpu")
+    assert det.backend == "torch" and "exported from another checkpoint" in caplog.text
+    with pytest.raises(DetectorError, match="exported from another checkpoint"):
+        Detector.load(weights, "cpu", backend="onnx")
+    (tmp_path / "best.onnx").write_bytes(b"nonsense")
+    assert Detector.load(weights, "cpu").backend == "torch"
+    (tmp_path / "best.onnx").unlink()
+    assert Detector.load(weights, "cpu").backend == "torch"
+    with pytest.raises(DetectorError, match="backend 'gpu'"):
+        Detector.load(weights, "cpu", backend="gpu")
