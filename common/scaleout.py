@@ -36,7 +36,8 @@ from common.errors import InputError
 
 REPO = Path(__file__).resolve().parents[1]
 # gitignore syntax; the shipped detector weights (package data) travel with the code, other checkpoints do not
-RUNTIME_EXCLUDES = [".venv", "data", "runs", ".git", "*.rrd", "*.pt", "!/detector/weights/best.pt", "*.onnx"]
+RUNTIME_EXCLUDES = [".venv", "data", "runs", ".git", "*.rrd", "*.pt", "*.onnx"]
+RUNTIME_EXCLUDES += ["!/detector/weights/best.pt", "!/detector/weights/best.onnx"]
 MAX_POOL_RESTARTS = 8
 """A local run gives up after its pool broke this many times."""
 
