@@ -145,15 +145,22 @@ def build_parser() -> Parser:
         "Bad input: one-line error, exit status 2.",
     )
     sub = p.add_subparsers(dest="command", required=True)
+    add_capture_parser(sub)
+    add_intrinsics_parser(sub)
+    add_handeye_parser(sub)
+    return p
 
-    def common(sp: argparse.ArgumentParser, square: float) -> None:
-        sp.add_argument("--board", default="9x6", help="inner corners COLSxROWS (default 9x6)")
-        sp.add_argument(
-            "--square", type=positive_float, default=square, help=f"square size in metres (default {square})"
-        )
-        sp.add_argument("--overwrite", action="store_true", help="replace existing outputs")
-        sp.add_argument("--quiet", action="store_true", help="no progress bar")
 
+def add_common(sp: argparse.ArgumentParser, square: float) -> None:
+    """The board and output flags every subcommand has."""
+    sp.add_argument("--board", default="9x6", help="inner corners COLSxROWS (default 9x6)")
+    sp.add_argument("--square", type=positive_float, default=square, help=f"square size in metres (default {square})")
+    sp.add_argument("--overwrite", action="store_true", help="replace existing outputs")
+    sp.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def add_capture_parser(sub: argparse._SubParsersAction[Parser]) -> None:
+    """``capture-sim``."""
     c = sub.add_parser("capture-sim", help="render a calibration capture in the simulated workcell")
     c.add_argument("--out", required=True, help="output directory (images/, robot_poses.json, ground_truth.json)")
     c.add_argument("--poses", type=positive_int, default=20, help="number of robot poses / images (default 20)")
@@ -166,9 +173,12 @@ def build_parser() -> Parser:
         "--supersample", type=positive_int, default=3, help="render at this multiple, then average (default 3)"
     )
     c.add_argument("--no-shadows", action="store_true", help="render without shadows")
-    common(c, 0.03)
+    add_common(c, 0.03)
     c.set_defaults(func=cmd_capture_sim)
 
+
+def add_intrinsics_parser(sub: argparse._SubParsersAction[Parser]) -> None:
+    """``intrinsics``."""
     i = sub.add_parser("intrinsics", help="calibrate the camera from chessboard images")
     i.add_argument("--images", required=True, help="directory of images or a glob pattern (quote it)")
     i.add_argument("--out", required=True, help="camera.json to write")
@@ -183,9 +193,12 @@ def build_parser() -> Parser:
     i.add_argument("--detector", default="auto", choices=["auto", "classic", "sb"])
     i.add_argument("--viz", help="directory for overlays (default <out stem>_viz beside --out)")
     i.add_argument("--no-viz", action="store_true", help="write no pictures")
-    common(i, 0.025)
+    add_common(i, 0.025)
     i.set_defaults(func=cmd_intrinsics)
 
+
+def add_handeye_parser(sub: argparse._SubParsersAction[Parser]) -> None:
+    """``handeye``."""
     h = sub.add_parser("handeye", help="eye-to-hand calibration: T_base_camera")
     h.add_argument("--images", help="directory of images (paired with --robot-poses)")
     h.add_argument("--robot-poses", help="robot_poses.json: T_base_gripper per image")
@@ -223,9 +236,8 @@ def build_parser() -> Parser:
     )
     h.add_argument("--viz", help="directory for overlays and handeye.rrd (default <out stem>_viz beside --out)")
     h.add_argument("--no-viz", action="store_true", help="write no pictures")
-    common(h, 0.03)
+    add_common(h, 0.03)
     h.set_defaults(func=cmd_handeye)
-    return p
 
 
 def main(argv: Sequence[str] | None = None) -> int:
