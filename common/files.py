@@ -10,6 +10,9 @@ Temporary names are ``.tmp-<name>.<random><suffix>`` beside their target, one
 pattern for files and folders, so that :func:`remove_stale_temporaries` finds
 every leftover of an interrupted run.  Temporary files get the permissions a
 plain ``open()`` would give (``0o666 & ~umask``), not ``mkstemp``'s 0600.
+
+The one reader here, :func:`read_json_input`, is for JSON files a user names
+(scripts, mappings): missing or malformed, they are one-line bad input.
 """
 
 from __future__ import annotations
@@ -22,6 +25,8 @@ import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 from typing import IO, Any
+
+from common.errors import InputError
 
 TMP_PREFIX = ".tmp-"
 """Every temporary file or folder of an atomic write starts with this."""
@@ -141,6 +146,17 @@ def write_text_atomic(path: str | os.PathLike[str], text: str, overwrite: bool =
     with atomic_write(path, overwrite, mode="w") as f:
         f.write(text)
     return Path(path)
+
+
+def read_json_input(path: str | os.PathLike[str], what: str, error: type[InputError] = InputError) -> Any:
+    """The parsed JSON of ``path``; ``error`` (``WHAT PATH: no such file`` / ``... not valid JSON (why)``) otherwise."""
+    p = Path(path)
+    if not p.is_file():
+        raise error(f"{what} {p}: no such file")
+    try:
+        return json.loads(p.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
+        raise error(f"{what} {p}: not valid JSON ({err})") from None
 
 
 def write_json_atomic(

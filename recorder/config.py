@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -10,6 +9,7 @@ from typing import Any
 import numpy as np
 
 from common.errors import InputError
+from common.files import read_json_input
 from sim import robot
 
 HAND_AXES = ("fx", "fy", "fz", "tx", "ty", "tz")
@@ -108,12 +108,7 @@ def check_mapping(m: InputMapping, events: tuple[str, ...]) -> InputMapping:
 
 def load_mapping(path: Path, events: tuple[str, ...]) -> InputMapping:
     """An :class:`InputMapping` from a JSON file of its fields (missing fields keep their defaults)."""
-    try:
-        raw = json.loads(Path(path).read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise InputError(f"input mapping {path}: no such file") from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as err:
-        raise InputError(f"input mapping {path}: not valid JSON ({err})") from None
+    raw = read_json_input(path, "input mapping")
     known = set(InputMapping.__dataclass_fields__)
     if not isinstance(raw, dict) or set(raw) - known:
         raise InputError(f"input mapping {path}: expected an object with fields among {', '.join(sorted(known))}")

@@ -23,7 +23,6 @@ the admittance law turns into a speed-limited approach (:func:`guide_wrench`).
 
 from __future__ import annotations
 
-import json
 import queue
 import threading
 from collections.abc import Callable
@@ -34,6 +33,7 @@ from typing import Any
 import numpy as np
 
 from common.errors import InputError
+from common.files import read_json_input
 from common.types import FloatArray
 from geometry.quaternions import log, quaternion_from_matrix
 from recorder.config import HAND_AXES, InputMapping, TeachConfig
@@ -161,14 +161,7 @@ def parse_script(raw: Any, name: str = "script") -> Script:
 
 def load_script(path: Path) -> Script:
     """Read and validate a script file."""
-    p = Path(path)
-    if not p.is_file():
-        raise ScriptError(f"script {p}: no such file")
-    try:
-        raw = json.loads(p.read_text(encoding="utf-8"))
-    except (json.JSONDecodeError, UnicodeDecodeError) as err:
-        raise ScriptError(f"script {p}: not valid JSON ({err})") from None
-    return parse_script(raw, f"script {p}")
+    return parse_script(read_json_input(path, "script", ScriptError), f"script {Path(path)}")
 
 
 class ScriptSource:

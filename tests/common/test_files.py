@@ -7,12 +7,14 @@ from pathlib import Path
 
 import pytest
 
+from common.errors import InputError
 from common.files import (
     TMP_PREFIX,
     OutputExistsError,
     atomic_path,
     atomic_write,
     check_writable,
+    read_json_input,
     remove_stale_temporaries,
     replace_dir,
     temporary_beside,
@@ -103,3 +105,18 @@ def test_replace_dir_and_stale_temporaries(tmp_path: Path) -> None:
     temporary_beside(out / "y.png")
     assert remove_stale_temporaries(tmp_path) == 3
     assert sorted(p.relative_to(tmp_path).as_posix() for p in tmp_path.rglob("*")) == ["out", "out/b"]
+
+
+def test_read_json_input_names_what_is_wrong_in_one_line(tmp_path: Path) -> None:
+    good, bad = tmp_path / "m.json", tmp_path / "b.json"
+    good.write_text('{"a": [1, 2]}')
+    bad.write_text("{not json")
+    assert read_json_input(good, "input mapping") == {"a": [1, 2]}
+    with pytest.raises(InputError, match=rf"^input mapping {tmp_path / 'none.json'}: no such file$"):
+        read_json_input(tmp_path / "none.json", "input mapping")
+
+    class ScriptError(InputError):
+        pass
+
+    with pytest.raises(ScriptError, match=rf"^script {bad}: not valid JSON \(Expecting"):
+        read_json_input(bad, "script", ScriptError)
