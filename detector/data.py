@@ -35,7 +35,7 @@ def box_targets(image: ImageRecord, categories: Sequence[Category]) -> tuple[NDA
     """The image's training boxes (n, 4) xyxy source pixels, clipped to the image, and class indices (n,).
 
     Class index ``k`` is the k-th of ``categories`` (sorted by id); crowd boxes and
-    boxes under 1 px after clipping are left out (:func:`ignored_boxes` counts them).
+    boxes under 1 px after clipping are left out.
     """
     index = {c.id: k for k, c in enumerate(categories)}
     boxes, labels = [], []
@@ -45,11 +45,6 @@ def box_targets(image: ImageRecord, categories: Sequence[Category]) -> tuple[NDA
             boxes.append(box)
             labels.append(index[a.category_id])
     return np.asarray(boxes, dtype=np.float32).reshape(-1, 4), np.asarray(labels, dtype=np.int64)
-
-
-def ignored_boxes(split: Split) -> int:
-    """How many of the split's annotations :func:`box_targets` leaves out (crowd or degenerate)."""
-    return sum(_clipped(a, im) is None for im in split.images for a in im.annotations)
 
 
 def _clipped(a: Annotation, image: ImageRecord) -> list[float] | None:

@@ -9,7 +9,7 @@ import numpy as np
 
 from dataset import read_split
 from detector.config import AugmentConfig
-from detector.data import EvalDataset, TrainDataset, box_targets, collate, ignored_boxes
+from detector.data import EvalDataset, TrainDataset, box_targets, collate
 
 
 def copy_data(src: Path, dst: Path) -> Path:
@@ -30,7 +30,7 @@ def test_split_reads_categories_from_the_file(toy_data: Path) -> None:
     coco = json.loads((toy_data / "annotations" / "train.json").read_text())
     assert len(split.images) == len(coco["images"]) == 8
     targets = [box_targets(r, split.categories) for r in split.images]
-    assert sum(len(boxes) for boxes, _ in targets) == len(coco["annotations"]) and ignored_boxes(split) == 0
+    assert sum(len(boxes) for boxes, _ in targets) == len(coco["annotations"])
     first = coco["annotations"][0]
     boxes, labels = next(t for r, t in zip(split.images, targets) if r.image_id == first["image_id"])
     x, y, w, h = first["bbox"]
@@ -51,7 +51,8 @@ def test_crowd_and_degenerate_boxes_are_not_trained_on(toy_data: Path, tmp_path:
 
     edit_annotations(root, "train", change)
     split = read_split(root, "train")
-    assert ignored_boxes(split) == 2
+    n_anns = len(json.loads((root / "annotations" / "train.json").read_text())["annotations"])
+    assert sum(len(box_targets(r, split.categories)[0]) for r in split.images) == n_anns - 2
     c = json.loads((root / "annotations" / "train.json").read_text())["annotations"][2]
     boxes, _ = box_targets(next(r for r in split.images if r.image_id == c["image_id"]), split.categories)
     assert [120.0, 90.0, 128.0, 96.0] in boxes.tolist()
