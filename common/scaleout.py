@@ -22,6 +22,7 @@ Ray addresses:
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing as mp
 import os
 import socket
@@ -64,6 +65,23 @@ def _die_with_parent() -> None:
         ctypes.CDLL("libc.so.6", use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGKILL)
 
 
+@contextlib.contextmanager
+def _environment(env: dict[str, str]) -> Iterator[None]:
+    """``env`` added to this process's environment for the block, so that processes started in it get it
+    from their first instruction on: a library reads its thread count once, when it loads, and unpickling
+    a worker's class loads numpy, torch and their BLAS before any initializer runs."""
+    saved = {k: os.environ.get(k) for k in env}
+    os.environ.update(env)
+    try:
+        yield
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
 def _init(make: Callable[..., Any], args: tuple[Any, ...], env: dict[str, str]) -> None:
     _die_with_parent()
     os.environ.update(env)
@@ -85,8 +103,10 @@ def run_pool(
     """``(job, make(*args).work(job))`` for every job, in completion order, from ``workers`` processes.
 
     Each worker process is a fresh interpreter (``spawn``: Vulkan and OpenMP
-    state are not fork-safe) with ``env`` added to its environment before
-    ``make`` runs.  ``on_start`` receives the worker PIDs of each new pool.
+    state are not fork-safe) started with ``env`` added to its environment, as
+    a Ray actor is: BLAS and OpenMP read their thread counts when they load,
+    and a different count gives results that differ in the last bits.
+    ``on_start`` receives the worker PIDs of each new pool.
     """
     pending = list(range(len(jobs)))
     restarts = 0
@@ -95,7 +115,8 @@ def run_pool(
         ex = ProcessPoolExecutor(workers, mp_context=ctx, initializer=_init, initargs=(make, args, env or {}))
         broken = False
         try:
-            futures: dict[Future[Any], int] = {ex.submit(_work, jobs[i]): i for i in pending}
+            with _environment(env or {}):  # the workers start in the submits
+                futures: dict[Future[Any], int] = {ex.submit(_work, jobs[i]): i for i in pending}
             if on_start is not None:
                 on_start(sorted(ex._processes))  # the pids are only known to the executor
             while futures and not broken:
