@@ -214,10 +214,21 @@ def mean(q: ArrayLike, weights: ArrayLike | None = None) -> FloatArray:
 
 
 def matrix_from_quaternion(q: ArrayLike) -> FloatArray:
-    """Rotation matrices from unit quaternions, (..., 4) -> (..., 3, 3)."""
+    """Rotation matrices from quaternions (normalised first), (..., 4) -> (..., 3, 3)."""
     arr = np.asarray(q, dtype=np.float64)
-    flat = Rotation.from_quat(arr.reshape(-1, 4), scalar_first=True).as_matrix()
-    return flat.reshape(arr.shape[:-1] + (3, 3))
+    w, x, y, z = np.moveaxis(arr / np.linalg.norm(arr, axis=-1, keepdims=True), -1, 0)
+    # the standard unit-quaternion matrix, written out: scipy's Rotation costs ~80 us per call here
+    out = np.empty(arr.shape[:-1] + (3, 3))
+    out[..., 0, 0] = 1.0 - 2.0 * (y * y + z * z)
+    out[..., 0, 1] = 2.0 * (x * y - w * z)
+    out[..., 0, 2] = 2.0 * (x * z + w * y)
+    out[..., 1, 0] = 2.0 * (x * y + w * z)
+    out[..., 1, 1] = 1.0 - 2.0 * (x * x + z * z)
+    out[..., 1, 2] = 2.0 * (y * z - w * x)
+    out[..., 2, 0] = 2.0 * (x * z - w * y)
+    out[..., 2, 1] = 2.0 * (y * z + w * x)
+    out[..., 2, 2] = 1.0 - 2.0 * (x * x + y * y)
+    return out
 
 
 def quaternion_from_matrix(r: ArrayLike) -> FloatArray:

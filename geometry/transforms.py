@@ -111,11 +111,18 @@ def rotation_about_z(yaw: float | ArrayLike) -> FloatArray:
 
 def rotation_about_axis(axis: ArrayLike, angle: float) -> FloatArray:
     """Rotation matrix (3, 3) about a unit ``axis`` (3,) by ``angle`` radians (Rodrigues)."""
-    from geometry.quaternions import exp
-
     n = np.asarray(axis, dtype=np.float64)
-    n = n / np.linalg.norm(n)
-    return matrix_from_quaternion(exp(n * angle))
+    x, y, z = n / np.linalg.norm(n)
+    # R = I + sin(a) [n]x + (1 - cos(a)) [n]x^2, written out: forward kinematics calls this per joint
+    c, s = np.cos(angle), np.sin(angle)
+    v = 1.0 - c
+    return np.array(
+        [
+            [c + x * x * v, x * y * v - z * s, x * z * v + y * s],
+            [y * x * v + z * s, c + y * y * v, y * z * v - x * s],
+            [z * x * v - y * s, z * y * v + x * s, c + z * z * v],
+        ]
+    )
 
 
 def yaw_of(T: ArrayLike) -> float:
