@@ -146,6 +146,7 @@ class Cleanup:
         self.T_bin = world.pose_of("bin")  # the bin's place is part of the workcell, like the rails
         self.planner = planning.Planner(world.solve_ik, skills, planner, self.T_bin)
         self.workcell = collision.workcell_boxes(self.T_bin)
+        self.bin_boxes = collision.bin_boxes(self.T_bin)  # its depth points are left to these boxes
         self.memory = Memory()
         self.targeted: set[str] = set()  # true clamps aimed at (accounting only)
         self.frames: list[LookFrame] = []  # per look, for the picture and the recording
@@ -247,7 +248,9 @@ class Cleanup:
         frame = self.frames[-1]
         scene = collision.Scene(
             self.workcell,
-            collision.obstacle_points(frame.depth, frame.K, frame.T_base_camera, target.T_base_object),
+            collision.obstacle_points(
+                frame.depth, frame.K, frame.T_base_camera, target.T_base_object, known=self.bin_boxes
+            ),
         )
         try:
             cycle = self.planner.cycle(

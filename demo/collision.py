@@ -3,12 +3,13 @@
 The robot knows its workcell (the table top, the rails and the bin, as boxes,
 :func:`workcell_boxes`) and sees the rest: every depth point above the table
 and rails that does not belong to the clamp it is about to grasp is an
-obstacle (:func:`obstacle_points`): the other clamps, the distractors, a bin
-wall.  A motion is clear when every sampled configuration keeps the arm's
-lower links (:data:`CHECKED_LINKS`, their collision-mesh vertices) at least a
-margin from both (:func:`first_collision`); the fingers get a smaller margin
-than the hand, since they must come within a few millimetres of the table to
-grasp.
+obstacle (:func:`obstacle_points`): the other clamps, the distractors.  Points
+on the workcell's own parts (a bin wall) are left to their boxes, which are
+exact, while their depth points scatter with the sensor's noise.  A motion is
+clear when every sampled configuration keeps the arm's lower links
+(:data:`CHECKED_LINKS`, their collision-mesh vertices) at least a margin from
+both (:func:`first_collision`); the fingers get a smaller margin than the hand,
+since they must come within a few millimetres of the table to grasp.
 
 This is a conservative check for planning, not a physics query: the mesh
 vertices stand for the links' surfaces and the depth points for the objects'
@@ -18,6 +19,7 @@ visible surfaces.
 from __future__ import annotations
 
 import functools
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -43,6 +45,9 @@ MIN_OBSTACLE_HEIGHT = 0.008
 reaches a few millimetres at the far end of the table, and every clamp stands at least 18 mm tall."""
 TARGET_GROW = 0.006
 """Depth points within this distance of the target clamp's box belong to the target (m): pose error."""
+KNOWN_GROW = 0.012
+"""Depth points within this distance of a workcell box (the bin) are that box's (m): the sensor's noise at the
+far end of the table reaches several millimetres, and the box itself is checked with the full margin."""
 MAX_OBSTACLE_HEIGHT = 0.20
 """Nothing on the table stands higher than this (m); configurations whose checked links are all above it
 are clear without a look."""
@@ -85,8 +90,13 @@ def workcell_boxes(T_base_bin: FloatArray | None) -> list[Box]:
         rail[:3, 3] = [x, (wc.RAIL_Y[0] + wc.RAIL_Y[1]) / 2, wc.TABLE_TOP_Z]
         boxes += boxes_of_parts("rail", (wc.RAIL_Y[1] - wc.RAIL_Y[0], wc.RAIL_WIDTH, wc.RAIL_HEIGHT), rail)
     if T_base_bin is not None:
-        boxes += boxes_of_parts("bin", (*wc.BIN_SIZE, wc.BIN_WALL), T_base_bin)
+        boxes += bin_boxes(T_base_bin)
     return boxes
+
+
+def bin_boxes(T_base_bin: FloatArray) -> list[Box]:
+    """The bin's floor and walls, as boxes in the base frame."""
+    return boxes_of_parts("bin", (*wc.BIN_SIZE, wc.BIN_WALL), T_base_bin)
 
 
 def clamp_box(T_base_clamp: FloatArray, grow: float = 0.0) -> Box:
@@ -99,12 +109,19 @@ def clamp_box(T_base_clamp: FloatArray, grow: float = 0.0) -> Box:
 
 
 def obstacle_points(
-    depth: FloatArray, K: FloatArray, T_base_camera: FloatArray, target: FloatArray, step: int = 2
+    depth: FloatArray,
+    K: FloatArray,
+    T_base_camera: FloatArray,
+    target: FloatArray,
+    step: int = 2,
+    known: Sequence[Box] = (),
 ) -> FloatArray:
-    """Depth points (n, 3) in the base frame standing on the table or the rails, except the target clamp's.
+    """Depth points (n, 3) in the base frame standing on the table or the rails, except the target clamp's
+    and those of the ``known`` workcell boxes.
 
     ``target`` is the estimated T_base_clamp (4, 4) of the clamp about to be grasped; points in its
-    box grown by :data:`TARGET_GROW` are its own.  Every ``step``-th pixel in each direction is used.
+    box grown by :data:`TARGET_GROW` are its own, points within :data:`KNOWN_GROW` of a ``known`` box
+    are that box's.  Every ``step``-th pixel in each direction is used.
     """
     from pose.support import known_support_height
 
@@ -121,7 +138,10 @@ def obstacle_points(
     pts = pts[on_table]
     height = pts[:, 2] - known_support_height(pts[:, :2], 0.003)
     pts = pts[(height > MIN_OBSTACLE_HEIGHT) & (height < MAX_OBSTACLE_HEIGHT)]
-    return pts[box_distance(pts, clamp_box(target)) > TARGET_GROW]
+    pts = pts[box_distance(pts, clamp_box(target)) > TARGET_GROW]
+    for box in known:
+        pts = pts[box_distance(pts, box) > KNOWN_GROW]
+    return pts
 
 
 @functools.lru_cache(maxsize=1)

@@ -60,7 +60,7 @@ DROP_MARGIN = 0.045
 """A drop point keeps this far inside the bin's inner walls (m): the clamp hangs within 4 cm of the TCP."""
 DROP_TILTS_DEG = (0.0, 20.0, 35.0)
 """Tilts of the hand towards the robot tried for a drop pose out of reach with the hand vertical (deg)."""
-GRASP_TILTS_DEG = (15.0, 30.0)
+GRASP_TILTS_DEG = (15.0, 30.0, 45.0)
 """Tilts of the hand about its closing axis tried after the top-down grasps (deg)."""
 FINGER_SPARE = 0.009
 """Each open finger passes the clamp with this much to spare (m): pose error and the descent's tremor."""

@@ -30,6 +30,9 @@ TIMESTEP = 1.0 / 240.0
 """Physics step (s)."""
 FRICTION = 1.2
 """Static and dynamic friction of fingers, clamps and surfaces."""
+MAX_DEPENETRATION_VELOCITY = 0.5
+"""Fastest an object is pushed out of another (m/s).  PhysX's default is unbounded: a clamp let go while
+wedged between the opening fingers and the clamps already in the bin was flung metres out of it."""
 TRACE_HZ = 20.0
 """Rate at which the executed TCP path is recorded (Hz)."""
 
@@ -82,6 +85,8 @@ class World:
 
         dynamic = obj.shape not in ("table", "rail", "bin")
         body = sapien.physx.PhysxRigidDynamicComponent() if dynamic else sapien.physx.PhysxRigidStaticComponent()
+        if dynamic:
+            body.set_max_depenetration_velocity(MAX_DEPENETRATION_VELOCITY)
         parts = assets.collision_parts(obj.shape, obj.size)
         if obj.category == "clamp_on_rail":
             parts = parts[:-1]  # the peg sits in a hole the rail's solid collision profile lacks
@@ -211,8 +216,10 @@ class World:
         """Track a joint-space path (n, 7 or 9) reaching sample i at ``times[i]`` s, interpolating per step."""
         path = np.asarray(joint_path, dtype=np.float64)[:, : robot.ARM_JOINTS]
         t = np.asarray(times, dtype=np.float64)
-        for now in np.arange(0.0, t[-1] + TIMESTEP / 2, TIMESTEP):
-            self.set_arm_targets(np.array([np.interp(now, t, path[:, j]) for j in range(path.shape[1])]))
+        steps = np.arange(0.0, t[-1] + TIMESTEP / 2, TIMESTEP)
+        targets = np.stack([np.interp(steps, t, path[:, j]) for j in range(path.shape[1])], axis=1)
+        for q in targets:
+            self.set_arm_targets(q)
             self.step()
 
     def solve_ik(self, T_world_tcp: np.ndarray, q_init: np.ndarray) -> tuple[np.ndarray, bool]:

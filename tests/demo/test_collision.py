@@ -6,8 +6,10 @@ import numpy as np
 import pytest
 
 from demo.collision import (
+    KNOWN_GROW,
     Box,
     Scene,
+    bin_boxes,
     box_distance,
     clamp_box,
     first_collision,
@@ -68,6 +70,19 @@ def test_obstacle_points_are_what_stands_on_the_table_except_the_target() -> Non
     assert len(pts) > 0 and np.all((pts[:, 2] > 0.02) & (pts[:, 2] < 0.04))
     # the same block is the target itself: nothing is left
     assert len(obstacle_points(depth, K, T_bc, transform_from(np.eye(3), [0.5, 0.05, 0.02]), step=1)) == 0
+    # a known box within KNOWN_GROW of the block takes its points; one farther away leaves them
+    beside = Box(transform_from(np.eye(3), [0.5, 0.05 + 0.007, 0.03]), np.array([0.05, 0.005, 0.03]))  # 2 mm away
+    assert 0.002 < KNOWN_GROW
+    assert len(obstacle_points(depth, K, T_bc, far_target, step=1, known=[beside])) == 0
+    away = Box(transform_from(np.eye(3), [0.5, 0.2, 0.03]), np.array([0.05, 0.005, 0.03]))
+    np.testing.assert_array_equal(obstacle_points(depth, K, T_bc, far_target, step=1, known=[away]), pts)
+
+
+def test_the_bin_boxes_are_the_workcells_last() -> None:
+    T_bin = transform_from(np.eye(3), [0.5, -0.62, wc.TABLE_TOP_Z])
+    for a, b in zip(bin_boxes(T_bin), workcell_boxes(T_bin)[-5:]):
+        np.testing.assert_array_equal(a.T, b.T)
+        np.testing.assert_array_equal(a.half, b.half)
 
 
 @pytest.fixture(scope="module")

@@ -25,7 +25,8 @@ def test_grasp_candidates_come_across_then_along_then_tilted() -> None:
     assert names[:4] == ["across", "across/turned", "along", "along/turned"]
     assert len(grasps) == 4 * (1 + 2 * len(planning.GRASP_TILTS_DEG))
     for g in grasps:
-        assert g.T[2, 2] < -0.8  # the hand points down, tilted at most 30 degrees
+        tilt = np.degrees(np.arccos(-g.T[2, 2]))  # the hand points down, tilted at most the largest tilt
+        assert tilt <= max(planning.GRASP_TILTS_DEG) + 1e-6
         tips = g.T[2, 3] - FINGERTIP_REACH * g.T[2, 2] * -1
         assert tips >= RAIL_TOP - 1e-9
     # across the 20 mm width, the fingers open 10 mm plus the spare; along the 40 mm length, 20 mm plus it
