@@ -53,6 +53,9 @@ MAX_TRIES = len(RETRIES)
 """Tries of one clamp before it is given up."""
 GRIPPER_EMPTY = 0.002
 """Finger opening (m per finger) below which the closed hand holds nothing."""
+RELEASE_DEPENETRATION = 0.5
+"""Fastest PhysX may push one object out of another while the hand lets go of a clamp (m/s)
+(:meth:`sim.world.World.limit_depenetration`)."""
 ATTEMPT_BUDGET_S = 60.0
 """Simulated seconds an attempt may take before it counts as a timeout."""
 
@@ -223,8 +226,10 @@ class Cleanup:
         world.settle(0.2)
         watch.tcp_at_release = world.tcp_pose()[:3, 3]
         watch.at_release = world.clamp_poses()
+        world.limit_depenetration(RELEASE_DEPENETRATION)
         world.set_gripper(robot.FINGER_OPEN)
         world.settle(1.0)
+        world.limit_depenetration(None)
 
     def holding_nothing(self) -> bool:
         """The robot's own sense: the fingers closed all the way."""

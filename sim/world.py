@@ -30,9 +30,10 @@ TIMESTEP = 1.0 / 240.0
 """Physics step (s)."""
 FRICTION = 1.2
 """Static and dynamic friction of fingers, clamps and surfaces."""
-MAX_DEPENETRATION_VELOCITY = 0.5
-"""Fastest an object is pushed out of another (m/s).  PhysX's default is unbounded: a clamp let go while
-wedged between the opening fingers and the clamps already in the bin was flung metres out of it."""
+STATIC_SHAPES = ("table", "rail", "bin")
+"""Shapes of the workcell's fixed parts; every other object is a loose rigid body."""
+UNBOUNDED_DEPENETRATION = 1e32
+"""PhysX's default for how fast an object is pushed out of another (m/s): no bound."""
 TRACE_HZ = 20.0
 """Rate at which the executed TCP path is recorded (Hz)."""
 
@@ -66,6 +67,7 @@ class World:
         self.bodies: dict[str, Any] = {}
         for obj in spec.objects:
             self.bodies[obj.name] = self._add(obj)
+        self.loose = {obj.name for obj in spec.objects if obj.shape not in STATIC_SHAPES}  # what physics moves
         self.robot = robot.load_panda(self.scene, robot.HOME_QPOS)
         for link in self.robot.get_links():
             link.disable_gravity = True
@@ -83,10 +85,8 @@ class World:
     def _add(self, obj: ObjectSpec) -> Any:
         import sapien
 
-        dynamic = obj.shape not in ("table", "rail", "bin")
+        dynamic = obj.shape not in STATIC_SHAPES
         body = sapien.physx.PhysxRigidDynamicComponent() if dynamic else sapien.physx.PhysxRigidStaticComponent()
-        if dynamic:
-            body.set_max_depenetration_velocity(MAX_DEPENETRATION_VELOCITY)
         parts = assets.collision_parts(obj.shape, obj.size)
         if obj.category == "clamp_on_rail":
             parts = parts[:-1]  # the peg sits in a hole the rail's solid collision profile lacks
@@ -206,6 +206,18 @@ class World:
         """Drive targets of the 7 arm joints (rad)."""
         for joint, v in zip(self.joints[: robot.ARM_JOINTS], q[: robot.ARM_JOINTS]):
             joint.set_drive_target(float(v))
+
+    def limit_depenetration(self, speed: float | None) -> None:
+        """Cap how fast PhysX pushes each loose object out of another (m/s), or lift the cap (None).
+
+        Unbounded, a clamp let go while wedged between the opening fingers and the clamps already in the
+        bin was flung metres away; capped while the hand closes on a clamp, the fingers sink into it and
+        grasps slip.  So the cap holds only while the hand lets go.
+        """
+        v = UNBOUNDED_DEPENETRATION if speed is None else float(speed)
+        for name, body in self.bodies.items():
+            if name in self.loose:
+                body.set_max_depenetration_velocity(v)
 
     def set_gripper(self, opening: float) -> None:
         """Drive target of both fingers (m per finger, 0 closed .. 0.04 open)."""

@@ -51,3 +51,12 @@ def test_a_clamp_on_a_rail_is_grasped_lifted_and_released(world: World) -> None:
     world.set_gripper(robot.FINGER_OPEN)
     world.settle(1.0)
     assert world.pose_of(name)[2, 3] < T_obj[2, 3] + 0.03  # it fell back down onto the rail
+
+
+def test_the_depenetration_cap_holds_on_the_loose_objects_only_until_lifted(world: World) -> None:
+    assert world.loose == {o.name for o in world.spec.objects if o.shape not in ("table", "rail", "bin")}
+    assert set(world.clamp_names()) <= world.loose
+    world.limit_depenetration(0.5)
+    assert [world.bodies[n].max_depenetration_velocity for n in world.loose] == pytest.approx([0.5] * len(world.loose))
+    world.limit_depenetration(None)
+    assert [world.bodies[n].max_depenetration_velocity for n in world.loose] == pytest.approx([1e32] * len(world.loose))
