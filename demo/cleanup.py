@@ -74,6 +74,7 @@ class LookConfig:
     max_fit_score: float = 0.011  # pose fit score (m: truncated distance + see-through penalty) of a clamp, at most
     track_residual: float = 0.003  # a strong detection where an earlier look kept a clamp: the looser residual, m
     track_inliers: float = 0.6  # ... and the looser fraction of points on the surface
+    track_fit_score: float = 0.014  # ... and the looser fit score (a far clamp's wanders about 0.011 with the noise)
 
 
 def fit_summary(pose: ObjectPose) -> dict[str, float]:
@@ -85,9 +86,11 @@ def fit_summary(pose: ObjectPose) -> dict[str, float]:
     }
 
 
-def fits(pose: ObjectPose, cfg: LookConfig, residual: float, inliers: float) -> bool:
-    """True when the depth points fit the clamp model: enough points, RMS residual (m) and inlier fraction."""
-    see_through = float(pose.info.get("fit_score", 0.0)) > cfg.max_fit_score
+def fits(pose: ObjectPose, cfg: LookConfig, residual: float, inliers: float, fit_score: float | None = None) -> bool:
+    """True when the depth points fit the clamp model: enough points, RMS residual (m), inlier fraction and
+    fit score (m; ``cfg.max_fit_score`` unless given)."""
+    limit = cfg.max_fit_score if fit_score is None else fit_score
+    see_through = float(pose.info.get("fit_score", 0.0)) > limit
     return (
         pose.n_points >= cfg.min_points
         and not see_through
@@ -104,7 +107,7 @@ def plausible(pose: ObjectPose, cfg: LookConfig, kept_here: bool = False, fitted
     """
     if pose.score >= cfg.min_score:
         if kept_here:
-            return fits(pose, cfg, cfg.track_residual, cfg.track_inliers)
+            return fits(pose, cfg, cfg.track_residual, cfg.track_inliers, cfg.track_fit_score)
         return fits(pose, cfg, cfg.max_residual, cfg.min_inliers)
     if fitted_here:
         return fits(pose, cfg, cfg.max_residual, cfg.min_inliers)
@@ -156,6 +159,7 @@ class Cleanup:
         self.looks: list[dict[str, Any]] = []  # per look, what was seen against the truth (for the report)
         self.kept_places: list[np.ndarray] = []  # where any look kept a clamp estimate (3,), m
         self.fitted_places: list[np.ndarray] = []  # where the last look saw a detection that fits well, m
+        self.doubted = False  # the last look refused a strong detection where an earlier one kept a clamp
 
     # ------------------------------------------------------------- looking
     def look(self) -> list[ObjectPose]:
@@ -172,6 +176,10 @@ class Cleanup:
             for p, q, k in zip(poses, places, ok)
             if not k and fits(p, cfg, cfg.max_residual, cfg.min_inliers) and self.on_table(q)
         ]
+        self.doubted = any(  # a strong detection refused where an earlier look kept a clamp
+            not k and p.score >= cfg.min_score and near(q, self.kept_places) and self.on_table(q)
+            for p, q, k in zip(poses, places, ok)
+        )
         self.looks.append(accounting.look_summary(poses, ok, skipped, self.world))
         self.frames.append(
             LookFrame(
@@ -300,8 +308,8 @@ class Cleanup:
         self.go_home()
         for _ in range(max_attempts):
             poses = self.look()
-            if not poses and self.fitted_places:
-                poses = self.look()  # weak detections that fit well: a second look takes them or not
+            if not poses and (self.fitted_places or self.doubted):
+                poses = self.look()  # detections that may be clamps: a second look takes them or not
             if not poses:
                 break
             attempts.append(self.attempt(self.choose(poses)))

@@ -36,7 +36,9 @@ def estimate(score: float, residual: float, inliers: float, fit_score: float = 0
         (estimate(0.8, 0.0020, 0.66), False, False, False),  # too few points on the surface
         (estimate(0.8, 0.0026, 0.66), True, False, True),  # ... but an earlier look kept a clamp here
         (estimate(0.8, 0.0031, 0.70), True, False, False),  # ... within the looser thresholds only
-        (estimate(0.8, 0.0015, 0.95, fit_score=0.012), True, False, False),  # the clamp would hide what is seen
+        (estimate(0.8, 0.0015, 0.95, fit_score=0.012), False, False, False),  # the clamp would hide what is seen
+        (estimate(0.8, 0.0015, 0.95, fit_score=0.012), True, False, True),  # ... a little: tracked, it passes
+        (estimate(0.8, 0.0015, 0.95, fit_score=0.015), True, False, False),  # ... more: it does not
         (estimate(0.8, 0.0015, 0.95, points=20), False, False, False),  # too few points
         (estimate(0.3, 0.0017, 0.85), False, False, True),  # weak, confirmed by a tight fit
         (estimate(0.3, 0.0020, 0.85), False, False, False),  # weak, the fit is not tight enough
