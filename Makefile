@@ -87,7 +87,7 @@ demo: setup
 
 # the end-to-end benchmark: 200 episodes of the whole task, bin side random (see README)
 EPISODES ?= 200
-BENCH_SEED ?= 2027
+BENCH_SEED ?= 2032
 bench-demo: setup
 	$(PY) -m demo bench --episodes $(EPISODES) --seed $(BENCH_SEED) --workers $(WORKERS) --out runs/bench-demo \
 		$$(test -f runs/bench-demo/bench.json && echo --resume)
