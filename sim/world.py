@@ -215,9 +215,8 @@ class World:
         grasps slip.  So the cap holds only while the hand lets go.
         """
         v = UNBOUNDED_DEPENETRATION if speed is None else float(speed)
-        for name, body in self.bodies.items():
-            if name in self.loose:
-                body.set_max_depenetration_velocity(v)
+        for name in self.loose:
+            self.bodies[name].set_max_depenetration_velocity(v)
 
     def set_gripper(self, opening: float) -> None:
         """Drive target of both fingers (m per finger, 0 closed .. 0.04 open)."""
