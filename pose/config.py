@@ -42,9 +42,9 @@ class FitConfig:
     yaw_offsets: int = 8  # yaw candidates per resting pose: PCA axis + k * 2 pi / yaw_offsets
     coarse_keep: int = 8  # best-scoring starts that get a few ICP iterations ...
     per_pose: int = 1  # ... and the best this many of every resting pose
-    coarse_iterations: int = 5  # ... that many
+    coarse_iterations: int = 8  # ... that many
     keep: int = 3  # best after the coarse ICP, refined to convergence
-    fine_iterations: int = 30  # ICP iterations for the kept hypotheses
+    fine_iterations: int = 12  # ICP iterations for the kept hypotheses
     huber: float = 0.0015  # Huber threshold of the ICP weights, m
     beta: float = 0.1  # weight of the point-to-point rows beside the point-to-plane ones
     trim: float = 0.9  # ICP uses the best-matching fraction of the points
@@ -55,6 +55,8 @@ class FitConfig:
     # the least-squares covariance is multiplied by this; on the development split (seed 57, Kinect noise) the
     # median |error / std| was 2.7-2.9 without it, against 0.67 for a well-calibrated Gaussian
     model_points: int = 3000  # surface samples of the clamp mesh
+    coarse_model_points: int = 600  # ... and of the sparser sampling that scores the starts and runs the coarse ICP
+    coarse_max_points: int = 150  # the starts are scored and coarsely refined on an even subset of this many points
     seed: int = 0  # surface sampling seed
 
 

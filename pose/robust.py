@@ -24,7 +24,12 @@ For one detection:
    :func:`pose.icp.visible_samples`), not of the whole clamp:
    ``t = c_points - c_visible(R)``;
 6. ICP against the clamp mesh (:mod:`pose.icp`, x, y and yaw on the support
-   plane) from the most promising starts, and the best fit wins by
+   plane) from the most promising starts, coarse to fine: the starts are scored and
+   the most promising get ``coarse_iterations`` against a sparser sampling of the
+   mesh and an even subset of the points (``coarse_model_points``,
+   ``coarse_max_points``: 5x fewer samples and at most 150 points cost a third of
+   the time per box at the same accuracy), the best ``keep`` of those go on against
+   the full sampling with every point, and the best fit wins by
    ``score = mean(min(d_i, truncate)) + free_space_weight * see_through``, where
    ``see_through`` is the fraction of the model's visible pixels at which the
    camera measured something farther away (it sees through the hypothesis).
@@ -178,6 +183,13 @@ def object_points(det: Detection, view: DepthView, cfg: RobustConfig) -> tuple[F
     return pts, pix
 
 
+def evenly(points: FloatArray, at_most: int) -> FloatArray:
+    """An even subset of at most ``at_most`` of the points (n, d), in their order; all of them when fewer."""
+    if len(points) <= at_most:
+        return points
+    return points[np.linspace(0, len(points) - 1, at_most).astype(np.intp)]
+
+
 def _known_plane(centre: FloatArray) -> Plane:
     """The known table or rail top under a point (3,)."""
     z = float(known_support_height(centre[None, :2])[0])
@@ -197,9 +209,18 @@ def _promising(starts: list[Any], cfg: FitConfig) -> list[Any]:
 
 
 def _refine(
-    starts: list[Any], model: ClampModel, depth: FloatArray, iterations: int, cfg: FitConfig, kw: dict[str, Any]
+    starts: list[Any],
+    model: ClampModel,
+    depth: FloatArray,
+    iterations: int,
+    cfg: FitConfig,
+    kw: dict[str, Any],
+    same_model: bool = True,
 ) -> list[tuple[float, Fit, FloatArray, FloatArray, Camera]]:
-    """ICP from each ``(score, start or fit, T_base_support, P, camera)``, side by side per support plane; in order."""
+    """ICP from each ``(score, start or fit, T_base_support, P, camera)``, side by side per support plane; in order.
+
+    The starts' visible samples are reused when they were found on this ``model`` (``same_model``).
+    """
     out: list[Any] = [None] * len(starts)
     groups: dict[int, list[int]] = {}
     for i, s in enumerate(starts):
@@ -207,7 +228,7 @@ def _refine(
     for idx in groups.values():
         _, _, Tb, P, cam = starts[idx[0]]
         poses = [(starts[i][1].resting, starts[i][1].theta, starts[i][1].t) for i in idx]
-        vis = [starts[i][1].visible for i in idx]
+        vis = [starts[i][1].visible if same_model else None for i in idx]
         for i, f in zip(idx, icp_many(P, model, poses, cam, depth, iterations, visible=vis, **kw)):
             out[i] = (fit_score(f, cfg), f, Tb, P, cam)
     return out
@@ -223,8 +244,9 @@ def estimate_robust(
         return Skipped(index, found)
     pts, pix = found
 
-    # 4. hypotheses, each on its support plane
+    # 4. hypotheses, each on its support plane; scored and coarsely refined against a sparser sampling
     model = clamp_model(fcfg.model_points, fcfg.seed, fcfg.min_stable_probability)
+    sparse = clamp_model(fcfg.coarse_model_points, fcfg.seed, fcfg.min_stable_probability) if fcfg.icp else model
     centre = trimmed_centre(pts)
     kw: dict[str, Any] = {
         "huber": fcfg.huber,
@@ -234,23 +256,26 @@ def estimate_robust(
     }
     starts: list[tuple[float, Start, FloatArray, FloatArray, Camera]] = []  # score, start, T_base_support, P, camera
     frames: dict[int, tuple[FloatArray, FloatArray, Camera, float]] = {}  # by plane: T_base_support, P, cam, axis
-    for resting in hypotheses_for(det.category_id if fcfg.trust_category else 0, model):
+    whole: dict[int, FloatArray] = {}  # id of a plane's thinned points -> all its points
+    for resting in hypotheses_for(det.category_id if fcfg.trust_category else 0, sparse):
         plane = RAIL_PLANE if resting.in_hole else _known_plane(centre)
         if id(plane) not in frames:
             T_base_support = plane.frame(centre)
             P = transform_points(invert_transform(T_base_support), pts)
             cam = Camera(view.K, view.width, view.height, view.T_camera_base @ T_base_support)
-            frames[id(plane)] = (T_base_support, P, cam, principal_angle(P[:, :2]))
+            thin = evenly(P, fcfg.coarse_max_points) if fcfg.icp else P
+            whole[id(thin)] = P
+            frames[id(plane)] = (T_base_support, thin, cam, principal_angle(P[:, :2]))
         T_base_support, P, cam, axis = frames[id(plane)]
         if resting.in_hole and not fcfg.icp:
             # 5. the lever end is higher: the x axis points where the points rise
             thetas = [axis if height_profile_sign(P, axis) > 0 else axis + np.pi]
         else:
-            alpha = axis - model.footprint_axis(resting)
+            alpha = axis - sparse.footprint_axis(resting)
             thetas = [alpha + 2.0 * np.pi * k / fcfg.yaw_offsets for k in range(fcfg.yaw_offsets)]
         th = np.asarray(thetas, dtype=np.float64)
-        ts = near_surface_starts(P, model, resting, th, cam)
-        scores, vis = start_scores(P, model, resting, th, ts, cam, view.depth, fcfg)
+        ts = near_surface_starts(whole[id(P)], sparse, resting, th, cam)
+        scores, vis = start_scores(P, sparse, resting, th, ts, cam, view.depth, fcfg)
         for theta, t, score, v in zip(thetas, ts, scores, vis):
             starts.append((score, Start(resting, float(theta), t, v), T_base_support, P, cam))
     # 6. ICP from the most promising starts, then the best fit wins
@@ -261,9 +286,10 @@ def estimate_robust(
             fit = evaluate_fit(P, model, st.resting, st.theta, st.t, cam, view.depth, **kw)
             ranked.append((score, fit, Tb, P, cam))
     else:
-        coarse = _refine(_promising(starts, fcfg), model, view.depth, fcfg.coarse_iterations, fcfg, kw)
+        coarse = _refine(_promising(starts, fcfg), sparse, view.depth, fcfg.coarse_iterations, fcfg, kw)
         coarse.sort(key=lambda s: s[0])
-        ranked = _refine(coarse[: fcfg.keep], model, view.depth, fcfg.fine_iterations, fcfg, kw)
+        kept = [(score, f, Tb, whole[id(P)], cam) for score, f, Tb, P, cam in coarse[: fcfg.keep]]
+        ranked = _refine(kept, model, view.depth, fcfg.fine_iterations, fcfg, kw, sparse is model)
         ranked.sort(key=lambda s: s[0])
     best_score, fit, T_base_support, P, _ = ranked[0]
     second = ranked[1][0] if len(ranked) > 1 else float("inf")

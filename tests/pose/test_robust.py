@@ -21,7 +21,7 @@ from geometry.transforms import (
 from pose.clamp_model import clamp_model
 from pose.config import FitConfig, RobustConfig, SupportConfig
 from pose.estimate import estimate, estimate_detailed
-from pose.robust import height_profile_sign, trimmed_centre
+from pose.robust import evenly, height_profile_sign, trimmed_centre
 from sim import workcell as wc
 from sim.depth_noise import apply_depth_noise
 from tests.pose.synthetic import clamp_at, render_depth, workcell_meshes
@@ -84,6 +84,27 @@ def test_robust_recovers_a_synthetic_clamp(
     cfg = RobustConfig(support=SupportConfig(table="ransac"))
     (fitted,) = estimate([(box, 0.8, category)], depth, K, T_bc, config=cfg)
     assert np.linalg.norm(fitted.position - T_true[:3, 3]) < 3e-4
+
+
+def test_coarse_sampling_lands_where_the_full_sampling_does(camera: tuple[np.ndarray, np.ndarray]) -> None:
+    # the starts scored and coarsely refined on 600 samples and 150 points, or on all 3000 and every point
+    K, _ = camera
+    R_s, z_s, name = _resting(1)
+    T_true = transform_from(rotation_about_z(0.7) @ R_s, [0.58, -0.21, wc.TABLE_TOP_Z + z_s])
+    depth, T_bc, box = _scene(T_true, K, (0.30, 0.20, 0.60))
+    full = RobustConfig(fit=FitConfig(coarse_model_points=3000, coarse_max_points=1500))
+    (coarse,) = estimate([(box, 0.8, 2)], depth, K, T_bc)
+    (whole,) = estimate([(box, 0.8, 2)], depth, K, T_bc, config=full)
+    assert coarse.n_points > 150  # the coarse stage saw a subset
+    assert coarse.info["resting_pose"] == whole.info["resting_pose"] == name
+    assert np.linalg.norm(coarse.position - whole.position) < 1e-4
+    assert abs(float(wrap_angle(coarse.yaw - whole.yaw))) < np.radians(0.1)
+
+
+def test_evenly_keeps_an_even_subset_in_order() -> None:
+    pts = np.arange(20.0).reshape(10, 2)
+    np.testing.assert_array_equal(evenly(pts, 4), pts[[0, 3, 6, 9]])
+    assert evenly(pts, 10) is pts and evenly(pts, 50) is pts
 
 
 def test_height_profile_points_to_the_lever() -> None:
