@@ -13,6 +13,12 @@
 4. accuracy of ``--weights`` on the held-out ``--data`` / ``--split`` (pycocotools AP, AP50,
    AP_small, AR100, per class), when both exist; otherwise it says what is missing.
 
+``--budget small`` runs instead the small-budget comparison of issue 14: 360 training images
+(``datagen --scenes 40 --views 10 --seed 4242 --splits 0.9,0.1,0``), 12 epochs with the default
+recipe at batch 8 (:data:`SMALL_RECIPE`; ``--set section.field=value`` changes it, ``--set
+train.batch=16`` gives the issue's batch), scored on 60 held-out images of another seed (12 scenes
+x 5 views, seed 97); the data sets are rendered when missing and reused after.
+
 Targets (issue 5): AP50 >= 0.95 and AP >= 0.75 on a held-out split rendered with another seed,
 inference <= 25 ms per image on 2 cores; issue 14: ``detect`` end to end <= 20 ms median at batch 1 on
 2 threads.  The load average is printed because other processes
@@ -20,12 +26,13 @@ on a shared machine slow every figure down.
 
 Usage: ``.venv/bin/python bench/detector.py [--weights detector/weights/best.pt]
 [--data data/clamps-heldout --split test] [--threads 2] [--runs 50] [--train-data DIR]
-[--only model training latency accuracy]``
+[--only model training latency accuracy]`` or ``bench/detector.py --budget small [--set ...]``
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import platform
 import statistics
@@ -44,14 +51,19 @@ from torch.utils.flop_counter import FlopCounterMode  # noqa: E402
 
 from common.cli import Parser, nonnegative_int, positive_int, run  # noqa: E402
 from common.images import UnreadableImage  # noqa: E402
+from datagen.config import GenConfig  # noqa: E402
+from datagen.generate import generate  # noqa: E402
 from dataset import Category, DatasetError, read_split  # noqa: E402
 from detector.checkpoint import load_checkpoint, make_checkpoint, net_from_checkpoint  # noqa: E402
+from detector.config import SECTIONS as CONFIG_SECTIONS  # noqa: E402
 from detector.config import (  # noqa: E402
     AugmentConfig,
     LossConfig,
     ModelConfig,
     PostprocessConfig,
     TrainConfig,
+    parse_set_options,
+    with_overrides,
 )
 from detector.data import TrainDataset, collate  # noqa: E402
 from detector.evaluate import evaluate_split, format_metrics  # noqa: E402
@@ -60,10 +72,21 @@ from detector.inference import DEFAULT_WEIGHTS, Detector, OnnxNet  # noqa: E402
 from detector.loss import DetectionLoss  # noqa: E402
 from detector.model import DecodedNet, YoloNet, count_parameters, fuse_batchnorm  # noqa: E402
 from detector.toyset import draw_scene, write_toyset  # noqa: E402
-from detector.train import ModelEma, param_groups  # noqa: E402
+from detector.train import Configs, ModelEma, param_groups, run_training  # noqa: E402
 
 W, H = 640, 480
 SECTIONS = ("model", "training", "latency", "accuracy")
+SMALL_TRAIN = GenConfig(scenes=40, views=10, seed=4242, splits=(0.9, 0.1, 0.0))
+"""The small budget's training data: 360 training and 40 validation images (issue 14)."""
+SMALL_TEST = GenConfig(scenes=12, views=5, seed=97, splits=(0.0, 0.0, 1.0))
+"""... and its held-out test split: 60 images of another seed."""
+SMALL_EPOCHS, SMALL_BATCH = 12, 16
+SMALL_RECIPE = ("train.batch=8",)
+"""Settings of the small-budget row: 264 steps of 16 images leave the network step-starved (test AP 0.40);
+528 steps of 8 images, the same images and epochs in about the same time, reach 0.67."""
+SMALL_BEFORE = {"AP": 0.406, "AP50": 0.627, "train_s": 732.0}
+"""Our figures at this budget when issue 14 was filed (default recipe of that day, 2 cores)."""
+SMALL_TARGET = {"AP": 1.25 * SMALL_BEFORE["AP"], "AP50": 0.85}
 
 
 def network(weights: Path | None) -> tuple[YoloNet, tuple[Category, ...], str]:
@@ -236,6 +259,41 @@ def bench_accuracy(weights: Path, data: Path, split_name: str, threads: int) -> 
     print(f"  targets: AP50 >= 0.95 {'met' if ok50 else 'NOT met'}, AP >= 0.75 {'met' if ok else 'NOT met'}")
 
 
+def budget_configs(options: list[str]) -> Configs:
+    """The default recipe at the small budget (12 epochs, batch 16), with ``--set`` overrides."""
+    parsed = parse_set_options(options)
+    sections = {name: with_overrides(kind(), parsed.get(name, {})) for name, kind in CONFIG_SECTIONS.items()}
+    train = dataclasses.replace(sections["train"], epochs=SMALL_EPOCHS, batch=SMALL_BATCH)
+    return Configs(**{**sections, "train": with_overrides(train, parsed.get("train", {}))})
+
+
+def bench_small_budget(options: list[str], threads: int, data: Path, out: Path) -> None:
+    """Render the two data sets (when missing), train at the small budget and score on the test split."""
+    cfgs = budget_configs(options)
+    train_root, test_root = data / "budget-small", data / "budget-small-test"
+    generate(SMALL_TRAIN, train_root, workers=2)
+    generate(SMALL_TEST, test_root, workers=2)
+    cfgs = dataclasses.replace(cfgs, train=dataclasses.replace(cfgs.train, threads=threads))
+    t0 = time.perf_counter()
+    run_training(read_split(train_root, "train"), read_split(train_root, "val"), out, cfgs, overwrite=True)
+    train_s = time.perf_counter() - t0
+    det = Detector.load(out / "best.pt", "cpu", backend="torch")
+    metrics, _, _ = evaluate_split(det, read_split(test_root, "test"), batch=8, workers=0, progress=True)
+    settings = " ".join(options) or "defaults"
+    tc = cfgs.train
+    print(f"small budget: {tc.epochs} epochs, batch {tc.batch}, {threads} threads, settings: {settings}")
+    print("  " + format_metrics(metrics).replace("\n", "\n  "))
+    print(f"  {'':<22}{'AP':>7}{'AP50':>7}{'train s':>9}")
+    b = SMALL_BEFORE
+    print(f"  {'before (issue 14)':<22}{b['AP']:>7.3f}{b['AP50']:>7.3f}{b['train_s']:>9.0f}")
+    print(f"  {'this run':<22}{metrics['AP']:>7.3f}{metrics['AP50']:>7.3f}{train_s:>9.0f}")
+    ok = metrics["AP"] >= SMALL_TARGET["AP"] and metrics["AP50"] >= SMALL_TARGET["AP50"]
+    print(
+        f"  target AP >= {SMALL_TARGET['AP']:.3f} ({metrics['AP'] / SMALL_BEFORE['AP']:.2f}x before) and "
+        f"AP50 >= {SMALL_TARGET['AP50']:.2f}: {'met' if ok else 'NOT met'}"
+    )
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     p = Parser(prog="bench/detector.py", description=__doc__.splitlines()[0])
     p.add_argument("--weights", type=Path, default=DEFAULT_WEIGHTS)
@@ -255,6 +313,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     p.add_argument("--train-iters", type=positive_int, default=6, help="timed optimiser steps (6)")
     p.add_argument("--only", nargs="+", choices=SECTIONS, default=list(SECTIONS), help="sections to run (default: all)")
+    p.add_argument("--budget", choices=("small",), help="instead: train and score at the small budget of issue 14")
+    p.add_argument("--set", action="append", default=[], metavar="SECTION.FIELD=VALUE", help="with --budget")
+    p.add_argument("--budget-data", type=Path, default=Path("data"), help="folder of the --budget data sets (data)")
+    p.add_argument("--budget-out", type=Path, default=Path("runs/budget-small"), help="--budget run folder")
     return run(p.prog, bench, p.parse_args(argv))
 
 
@@ -270,6 +332,9 @@ def bench(a: argparse.Namespace) -> int:
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"machine                 {cpu}, {os.cpu_count()} cores, load average {load:.2f} at start")
     print(f"software                torch {torch.__version__}, onnxruntime {ort.__version__}, numpy {np.__version__}")
+    if a.budget == "small":
+        bench_small_budget([*SMALL_RECIPE, *a.set], a.threads, a.budget_data, a.budget_out)
+        return 0
     net, cats, what = network(a.weights)
     print(f"network                 {what}")
     if "model" in a.only:

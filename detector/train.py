@@ -65,6 +65,8 @@ from detector.loss import DetectionLoss
 from detector.model import YoloNet, check_input_size, count_parameters
 
 log = logging.getLogger("detector")
+FEW_STEPS = 500
+"""Fewer optimiser steps than this in a whole run: the step count, not the images seen, limits what it learns."""
 
 # settings that --resume may change: they do not change the weights a run produces
 RESUME_FREE = {"train": {"workers", "threads", "stop_after_iters", "save_every_iters"}}
@@ -547,6 +549,12 @@ def _train(run: Run, saved: dict[str, Any] | None) -> dict[str, Any]:
             tc.batch,
             run.dev,
         )
+        if loop.total < FEW_STEPS and tc.batch > 8:
+            log.warning(
+                "only %d optimiser steps: a run this short learns faster with a smaller --batch (360 images x "
+                "12 epochs: test AP 0.67 at batch 8 against 0.40 at 16, bench/detector.py --budget small)",
+                loop.total,
+            )
     if dd.world == 1:
         loop.stop.install()
     try:

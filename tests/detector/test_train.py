@@ -119,3 +119,14 @@ def test_bad_training_arguments(toy_data: Path, tmp_path: Path) -> None:
         run_training(*splits(toy_data), tmp_path / "x", tiny_configs(batch=16), progress=False)
     with pytest.raises(DatasetError, match="no split 'holdout'"):
         run_training(*splits(toy_data, val="holdout"), tmp_path / "x", tiny_configs(), progress=False)
+
+
+def test_a_step_starved_run_is_told_to_use_a_smaller_batch(tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
+    data = write_toyset(tmp_path / "toy12", {"train": 12, "val": 4}, size=(128, 96), seed=3)
+    with caplog.at_level("WARNING", logger="detector"):
+        run_training(*splits(data), tmp_path / "b12", tiny_configs(epochs=1, batch=12), progress=False)
+    assert "only 1 optimiser steps: a run this short learns faster with a smaller --batch" in caplog.text
+    caplog.clear()
+    with caplog.at_level("WARNING", logger="detector"):
+        run_training(*splits(data), tmp_path / "b4", tiny_configs(epochs=1, batch=4), progress=False)
+    assert "optimiser steps" not in caplog.text
