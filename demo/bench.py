@@ -108,6 +108,7 @@ def episode_config(cfg: BenchConfig, k: int) -> DemoConfig:
         bin_side=side,
         planner=cfg.planner,
         calibration_poses=cfg.calibration_poses,
+        calibration_pictures=False,  # the worker keeps only handeye.json of its scratch folder
     )
 
 

@@ -67,12 +67,13 @@ def capture_scene(config: Any) -> Any:
     return _CAPTURE_SCENES[key]
 
 
-def calibrate_folder(folder: Path, poses: int, seed: int) -> None:
+def calibrate_folder(folder: Path, poses: int, seed: int, pictures: bool = True) -> None:
     """Capture chessboard views in the simulated workcell and calibrate, into ``folder``.
 
     Writes what ``python -m calibration capture-sim``, ``intrinsics`` and ``handeye
     --refine-intrinsics`` write with the same settings (quiet, overwriting): ``capture/``,
-    ``camera.json`` and ``camera_viz/``, ``handeye.json`` and ``handeye_viz/``.
+    ``camera.json`` and ``camera_viz/``, ``handeye.json`` and ``handeye_viz/``; without
+    ``pictures``, no ``camera_viz/`` and ``handeye_viz/`` (the same calibration, 2 s sooner).
     """
     from calibration.board import Chessboard
     from calibration.bundle import BundleConfig
@@ -95,25 +96,29 @@ def calibrate_folder(folder: Path, poses: int, seed: int) -> None:
     write_capture(simulate(config, capture_scene(config), progress=False), config, cap, overwrite=True)
     intrinsics, detections = run_intrinsics(cap / "images", board, progress=False)
     write_json(camera, intrinsics_report(intrinsics, board), overwrite=True)
-    write_intrinsics_viz(folder / "camera_viz", detections, board, intrinsics, overwrite=True)
+    if pictures:
+        write_intrinsics_viz(folder / "camera_viz", detections, board, intrinsics, overwrite=True)
     # the intrinsics refined with the hand-eye chain, the distortion model chosen by the corners
     run = run_handeye_images(
         cap / "images", cap / "robot_poses.json", camera, board, progress=False, bundle=BundleConfig(intrinsics=True)
     )
     write_json(folder / "handeye.json", run.report, overwrite=True)
-    write_handeye_viz(folder / "handeye_viz", run, overwrite=True)
+    if pictures:
+        write_handeye_viz(folder / "handeye_viz", run, overwrite=True)
 
 
-def calibrate(folder: Path, poses: int, seed: int) -> Calibration:
+def calibrate(folder: Path, poses: int, seed: int, pictures: bool = True) -> Calibration:
     """Capture chessboard views in the simulated workcell and calibrate (:func:`calibrate_folder`).
 
-    A finished calibration in ``folder`` made with the same ``poses`` and ``seed`` is reused.
+    A finished calibration in ``folder`` made with the same ``poses`` and ``seed`` (and its pictures,
+    when ``pictures``) is reused.
     """
     handeye = folder / "handeye.json"
     params = {"poses": poses, "seed": seed, "supersample": CALIBRATION_SUPERSAMPLE}
     stamp = folder / "params.json"
-    if not (handeye.exists() and stamp.exists() and json.loads(stamp.read_text()) == params):
-        calibrate_folder(folder, poses, seed)
+    missing_pictures = pictures and not (folder / "handeye_viz").is_dir()
+    if missing_pictures or not (handeye.exists() and stamp.exists() and json.loads(stamp.read_text()) == params):
+        calibrate_folder(folder, poses, seed, pictures)
         write_json_atomic(stamp, params)
     report = json.loads(handeye.read_text())
     K = np.asarray(report.get("camera_refined", report["camera"])["K"], dtype=np.float64)

@@ -69,6 +69,7 @@ class DemoConfig:
     max_attempts: int = 0  # pick attempts before the episode gives up; 0: twice the clamps, plus two
     weights: str = ""  # detector weights; empty = the shipped ones
     skill_files: tuple[tuple[str, str], ...] = ()  # (name, skill file): replace the taught pick / place / place_bin
+    calibration_pictures: bool = True  # write the calibration's pictures (camera_viz/, handeye_viz/) for a person
 
 
 def demo_scene(cfg: DemoConfig, view: ViewConfig) -> SceneSpec:
@@ -141,7 +142,7 @@ def calibrated_perception(cfg: DemoConfig, folder: Path) -> tuple[Perception, di
     the true camera pose (rotation deg, translation mm, chessboard poses) for the report."""
     from demo.perception import Perception, calibrate
 
-    calib = calibrate(folder, cfg.calibration_poses, cfg.seed)
+    calib = calibrate(folder, cfg.calibration_poses, cfg.seed, cfg.calibration_pictures)
     errors = {**calib.errors(wc.workstation_camera_pose()), "poses": cfg.calibration_poses}
     return Perception(calib, cfg.weights, cfg.min_score), errors
 

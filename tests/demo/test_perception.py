@@ -1,0 +1,22 @@
+"""demo.perception: the simulated calibration the demo and the bench see through."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from demo.perception import calibrate
+
+
+@pytest.mark.slow
+def test_a_calibration_without_pictures_is_the_same_calibration(tmp_path: Path) -> None:
+    quiet = calibrate(tmp_path / "quiet", poses=4, seed=5, pictures=False)
+    assert (tmp_path / "quiet" / "handeye.json").is_file()
+    assert not (tmp_path / "quiet" / "handeye_viz").exists() and not (tmp_path / "quiet" / "camera_viz").exists()
+    # asked for the pictures, the folder is calibrated again and gets them, with the same result
+    shown = calibrate(tmp_path / "quiet", poses=4, seed=5)
+    assert any((tmp_path / "quiet" / "handeye_viz").iterdir()) and any((tmp_path / "quiet" / "camera_viz").iterdir())
+    np.testing.assert_array_equal(shown.K, quiet.K)
+    np.testing.assert_array_equal(shown.T_base_camera, quiet.T_base_camera)
