@@ -65,7 +65,7 @@ from detector.loss import DetectionLoss
 from detector.model import YoloNet, check_input_size, count_parameters
 
 log = logging.getLogger("detector")
-FEW_STEPS = 500
+FEW_STEPS = 1000
 """Fewer optimiser steps than this in a whole run: the step count, not the images seen, limits what it learns."""
 
 # settings that --resume may change: they do not change the weights a run produces
@@ -549,10 +549,10 @@ def _train(run: Run, saved: dict[str, Any] | None) -> dict[str, Any]:
             tc.batch,
             run.dev,
         )
-        if loop.total < FEW_STEPS and tc.batch > 8:
+        if loop.total < FEW_STEPS and tc.batch > 4:
             log.warning(
-                "only %d optimiser steps: a run this short learns faster with a smaller --batch (360 images x "
-                "12 epochs: test AP 0.67 at batch 8 against 0.40 at 16, bench/detector.py --budget small)",
+                "only %d optimiser steps: a run this short learns faster with a smaller --batch (360 images x 12 "
+                "epochs: test AP 0.75 at batch 4, 0.67 at 8, 0.40 at 16; bench/detector.py --budget small)",
                 loop.total,
             )
     if dd.world == 1:

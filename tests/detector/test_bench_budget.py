@@ -30,9 +30,9 @@ def test_budget_is_the_default_recipe_at_12_epochs_batch_16(bench: ModuleType) -
     assert cfgs.model == bench.ModelConfig()
 
 
-def test_the_small_budget_row_trains_at_batch_8(bench: ModuleType) -> None:
+def test_the_small_budget_row_trains_at_batch_4(bench: ModuleType) -> None:
     cfgs = bench.budget_configs(list(bench.SMALL_RECIPE))
-    assert (cfgs.train.epochs, cfgs.train.batch) == (12, 8)
+    assert (cfgs.train.epochs, cfgs.train.batch) == (12, 4)
     assert bench.budget_configs([*bench.SMALL_RECIPE, "train.batch=16"]).train.batch == 16
 
 

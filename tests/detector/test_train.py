@@ -128,5 +128,5 @@ def test_a_step_starved_run_is_told_to_use_a_smaller_batch(tmp_path: Path, caplo
     assert "only 1 optimiser steps: a run this short learns faster with a smaller --batch" in caplog.text
     caplog.clear()
     with caplog.at_level("WARNING", logger="detector"):
-        run_training(*splits(data), tmp_path / "b4", tiny_configs(epochs=1, batch=4), progress=False)
+        run_training(*splits(data), tmp_path / "b4", tiny_configs(epochs=1, batch=4), progress=False)  # 3 steps
     assert "optimiser steps" not in caplog.text
