@@ -55,7 +55,7 @@ class FitConfig:
     # the least-squares covariance is multiplied by this; on the development split (seed 57, Kinect noise) the
     # median |error / std| was 2.7-2.9 without it, against 0.67 for a well-calibrated Gaussian
     model_points: int = 3000  # surface samples of the clamp mesh
-    coarse_model_points: int = 600  # ... and of the sparser sampling that scores the starts and runs the coarse ICP
+    coarse_model_points: int = 1000  # ... and of the sparser sampling that scores the starts and runs the coarse ICP
     coarse_max_points: int = 150  # the starts are scored and coarsely refined on an even subset of this many points
     seed: int = 0  # surface sampling seed
 

@@ -27,8 +27,9 @@ For one detection:
    plane) from the most promising starts, coarse to fine: the starts are scored and
    the most promising get ``coarse_iterations`` against a sparser sampling of the
    mesh and an even subset of the points (``coarse_model_points``,
-   ``coarse_max_points``: 5x fewer samples and at most 150 points cost a third of
-   the time per box at the same accuracy), the best ``keep`` of those go on against
+   ``coarse_max_points``: a third of the samples and at most 150 points; 600
+   samples were faster still but let a wrong resting pose win in 3 of 200 demo
+   episodes where all 3000 did not), the best ``keep`` of those go on against
    the full sampling with every point, and the best fit wins by
    ``score = mean(min(d_i, truncate)) + free_space_weight * see_through``, where
    ``see_through`` is the fraction of the model's visible pixels at which the

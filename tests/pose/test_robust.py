@@ -87,7 +87,7 @@ def test_robust_recovers_a_synthetic_clamp(
 
 
 def test_coarse_sampling_lands_where_the_full_sampling_does(camera: tuple[np.ndarray, np.ndarray]) -> None:
-    # the starts scored and coarsely refined on 600 samples and 150 points, or on all 3000 and every point
+    # the starts scored and coarsely refined on 1000 samples and 150 points, or on all 3000 and every point
     K, _ = camera
     R_s, z_s, name = _resting(1)
     T_true = transform_from(rotation_about_z(0.7) @ R_s, [0.58, -0.21, wc.TABLE_TOP_Z + z_s])
