@@ -262,9 +262,9 @@ def bench_accuracy(weights: Path, data: Path, split_name: str, threads: int) -> 
 def budget_configs(options: list[str]) -> Configs:
     """The default recipe at the small budget (12 epochs, batch 16), with ``--set`` overrides."""
     parsed = parse_set_options(options)
-    sections = {name: with_overrides(kind(), parsed.get(name, {})) for name, kind in CONFIG_SECTIONS.items()}
-    train = dataclasses.replace(sections["train"], epochs=SMALL_EPOCHS, batch=SMALL_BATCH)
-    return Configs(**{**sections, "train": with_overrides(train, parsed.get("train", {}))})
+    defaults = {name: kind() for name, kind in CONFIG_SECTIONS.items()}
+    defaults["train"] = TrainConfig(epochs=SMALL_EPOCHS, batch=SMALL_BATCH)
+    return Configs(**{name: with_overrides(c, parsed.get(name, {})) for name, c in defaults.items()})
 
 
 def bench_small_budget(options: list[str], threads: int, data: Path, out: Path) -> None:

@@ -160,6 +160,13 @@ def uncertainty(fit: Fit, scale: float) -> tuple[FloatArray, float, float]:
     return np.sqrt(np.array([var[0], var[1], var_z])), float(np.sqrt(var[2])), rms
 
 
+def evenly(points: NDArray[Any], at_most: int) -> NDArray[Any]:
+    """An even subset of at most ``at_most`` of the rows (n, ...), in their order; all of them when fewer."""
+    if len(points) <= at_most:
+        return points
+    return points[np.linspace(0, len(points) - 1, at_most).astype(np.intp)]
+
+
 def object_points(det: Detection, view: DepthView, cfg: RobustConfig) -> tuple[FloatArray, NDArray[np.intp]] | str:
     """Steps 1-3: base-frame points (n, 3) of the clamp and their (row, col) (n, 2); or why there are none."""
     sup, clu = cfg.support, cfg.cluster
@@ -179,16 +186,9 @@ def object_points(det: Detection, view: DepthView, cfg: RobustConfig) -> tuple[F
     if len(pts) < clu.min_points:
         return f"only {len(pts)} connected object points in the box (need {clu.min_points})"
     if len(pts) > clu.max_points:  # a close-up or a huge box: an even subset keeps the fit fast
-        keep_idx = np.linspace(0, len(pts) - 1, clu.max_points).astype(np.intp)
+        keep_idx = evenly(np.arange(len(pts)), clu.max_points)
         pts, pix = pts[keep_idx], pix[keep_idx]
     return pts, pix
-
-
-def evenly(points: FloatArray, at_most: int) -> FloatArray:
-    """An even subset of at most ``at_most`` of the points (n, d), in their order; all of them when fewer."""
-    if len(points) <= at_most:
-        return points
-    return points[np.linspace(0, len(points) - 1, at_most).astype(np.intp)]
 
 
 def _known_plane(centre: FloatArray) -> Plane:
