@@ -13,8 +13,10 @@ One attempt (:meth:`Cleanup.attempt`):
    fitted clamp would hide surfaces the camera sees (a smaller object), is
    refused either way.  Looks remember each other: a strong detection where an
    earlier look kept a clamp needs only a looser fit (depth noise varies from
-   look to look), and a weak one that fits as well as a strong one must at the
-   same place in the look before is taken too;
+   look to look), and a weak one that fits as well as a strong one must is taken
+   too where the look before saw such a fit or where an earlier look kept a clamp.
+   A detection refused where an earlier look kept a clamp is fitted again in
+   the resting pose kept there (:meth:`Cleanup.in_kept_pose`);
 2. the target is the clamp nearest the robot base (the arm then never reaches
    over an unpicked clamp), skipping clamps given up;
 3. the whole pick, lift and place is planned and checked by IK
@@ -103,13 +105,14 @@ def plausible(pose: ObjectPose, cfg: LookConfig, kept_here: bool = False, fitted
     """True when a detection's depth points fit the clamp model well enough to act on it.
 
     ``kept_here``: an earlier look kept a clamp at this place; ``fitted_here``: the look before saw a
-    detection at this place that fits as well as a strong detection must.
+    detection at this place that fits as well as a strong detection must.  A weak detection at such a
+    place has been confirmed once already: it is held to a strong detection's fit, not to the stricter one.
     """
     if pose.score >= cfg.min_score:
         if kept_here:
             return fits(pose, cfg, cfg.track_residual, cfg.track_inliers, cfg.track_fit_score)
         return fits(pose, cfg, cfg.max_residual, cfg.min_inliers)
-    if fitted_here:
+    if kept_here or fitted_here:
         return fits(pose, cfg, cfg.max_residual, cfg.min_inliers)
     return fits(pose, cfg, cfg.confirm_residual, cfg.confirm_inliers)
 
@@ -158,6 +161,7 @@ class Cleanup:
         self.frames: list[LookFrame] = []  # per look, for the picture and the recording
         self.looks: list[dict[str, Any]] = []  # per look, what was seen against the truth (for the report)
         self.kept_places: list[np.ndarray] = []  # where any look kept a clamp estimate (3,), m
+        self.kept_resting: list[str] = []  # ... and the resting pose it was fitted in, place by place
         self.fitted_places: list[np.ndarray] = []  # where the last look saw a detection that fits well, m
         self.doubted = False  # the last look refused a strong detection where an earlier one kept a clamp
 
@@ -169,8 +173,13 @@ class Cleanup:
         cfg = self.look_cfg
         places = [p.T_base_object[:3, 3] for p in poses]
         ok = [plausible(p, cfg, near(q, self.kept_places), near(q, self.fitted_places)) for p, q in zip(poses, places)]
+        for i, (p, q) in enumerate(zip(poses, places)):
+            if not ok[i] and (again := self.in_kept_pose(p, q, capture)) is not None:
+                poses[i], ok[i] = again, True
+        places = [p.T_base_object[:3, 3] for p in poses]
         kept = [p for p, k in zip(poses, ok) if k]
         self.kept_places += [q for q, k in zip(places, ok) if k]
+        self.kept_resting += [str(p.info.get("resting_pose", "")) for p, k in zip(poses, ok) if k]
         self.fitted_places = [
             q
             for p, q, k in zip(poses, places, ok)
@@ -193,6 +202,17 @@ class Cleanup:
             )
         )
         return [p for p in kept if self.on_table(p.T_base_object[:3, 3])]
+
+    def in_kept_pose(self, pose: ObjectPose, place: np.ndarray, capture: Any) -> ObjectPose | None:
+        """A refused estimate fitted again in the resting pose an earlier look kept at its place, when that
+        fit is plausible there; None otherwise (nothing kept here, or it still does not fit)."""
+        d = [float(np.linalg.norm(q - place)) for q in self.kept_places]
+        if not d or min(d) >= SAME_CLAMP_M or not self.on_table(place):
+            return None
+        again = self.perception.refit_as(pose, capture, self.kept_resting[int(np.argmin(d))])
+        if again is None or not plausible(again, self.look_cfg, kept_here=True):
+            return None
+        return again
 
     def on_table(self, p: np.ndarray) -> bool:
         """True when an estimated position (3,) is a clamp still to clear: not in the bin, not given up."""

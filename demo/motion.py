@@ -8,12 +8,26 @@ import numpy as np
 
 from geometry.quaternions import quaternion_from_matrix
 from geometry.transforms import transform_from_pose
+from sim import robot
 
 IK = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, bool]]
 
 
 class Unreachable(RuntimeError):
     """IK failed somewhere along a planned trajectory."""
+
+
+def solve_far(ik: IK, T_goal: np.ndarray, q_from: np.ndarray) -> tuple[np.ndarray, bool]:
+    """IK of a goal pose (4, 4) the arm moves to in joint space: from ``q_from`` (9,), then from
+    :func:`sim.robot.ik_seeds`; the first solution found (fingers as in ``q_from``), or the last miss."""
+    q_from = np.asarray(q_from, dtype=np.float64)
+    q, ok = ik(T_goal, q_from)
+    for seed in robot.ik_seeds(T_goal, q_from[robot.ARM_JOINTS :]):
+        if ok:
+            break
+        if not np.array_equal(seed, q_from):
+            q, ok = ik(T_goal, seed)
+    return q, ok
 
 
 def joint_path(ik: IK, positions: np.ndarray, quaternions: np.ndarray, q_start: np.ndarray) -> np.ndarray:

@@ -184,17 +184,31 @@ class Perception:
             out += halves or [p]
         return out, list(skipped)
 
-    def refit(self, dets: list[Any], capture: Capture) -> list[Any]:
-        """Poses of ``dets`` with every resting pose tried (None where a detection gave none), in order."""
+    def refit(self, dets: list[Any], capture: Capture, fit: Any = None) -> list[Any]:
+        """Poses of ``dets`` with every resting pose tried, or those ``fit`` (pose.config.FitConfig) names
+        (None where a detection gave none), in order."""
         from pose import estimate_detailed
         from pose.config import FitConfig, RobustConfig
 
         if not dets:
             return []
-        any_pose = RobustConfig(fit=FitConfig(trust_category=False))
+        config = RobustConfig(fit=fit or FitConfig(trust_category=False))
         view = (capture.depth, self.calib.K, self.calib.T_base_camera)
-        found = {p.detection_index: p for p in estimate_detailed(dets, *view, config=any_pose)[0]}
+        found = {p.detection_index: p for p in estimate_detailed(dets, *view, config=config)[0]}
         return [with_inliers(found[i], capture.depth, self.calib) if i in found else None for i in range(len(dets))]
+
+    def refit_as(self, pose: Any, capture: Capture, resting: str) -> Any | None:
+        """``pose``'s detection estimated again in one resting pose of the clamp, ``resting``, or None.
+
+        An earlier look fitted the clamp at this place in that pose: from look to look the depth noise
+        sometimes lets another resting pose win a small or leaning clamp, and its fit is then refused.
+        """
+        from pose.config import FitConfig
+        from pose.records import Detection
+
+        det = Detection(pose.bbox_xyxy, pose.score, pose.category_id)
+        found = self.refit([det], capture, FitConfig(resting_poses=(resting,)))[0]
+        return None if found is None else replace(found, detection_index=pose.detection_index)
 
     def split(self, pose: Any, capture: Capture) -> list[Any]:
         """The pose's depth pixels cut in two (2-means on their base-frame xy), each half estimated on its own;

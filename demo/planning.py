@@ -42,7 +42,7 @@ import numpy as np
 from common.types import FloatArray
 from demo import teacher
 from demo.collision import Box, Scene, clamp_box, first_collision
-from demo.motion import IK, Unreachable, joint_path, segment_times, straight_line
+from demo.motion import IK, Unreachable, joint_path, segment_times, solve_far, straight_line
 from geometry.quaternions import exp_at, matrix_from_quaternion, quaternion_from_matrix
 from geometry.transforms import invert_transform, rotation_about_axis, rotation_about_z, yaw_of
 from learning.skill import Skill
@@ -178,7 +178,7 @@ def grasp_candidates(T_base_object: FloatArray, support_z: float) -> list[Grasp]
 def grasp_reachable(ik: IK, T_base_object: FloatArray, support_z: float) -> bool:
     """True when some grasp of the clamp and its pre-grasp pose have IK solutions from home."""
     for grasp in grasp_candidates(T_base_object, support_z):
-        q_above, ok = ik(lifted(grasp.T, teacher.APPROACH_HEIGHT), robot.HOME_QPOS)
+        q_above, ok = solve_far(ik, lifted(grasp.T, teacher.APPROACH_HEIGHT), robot.HOME_QPOS)
         if ok and ik(grasp.T, q_above)[1]:
             return True
     return False
@@ -277,7 +277,7 @@ class Planner:
         up = lifted(T_start, max(0.0, SAFE_HEIGHT - T_start[2, 3]))
         above = lifted(T_goal, descend)
         rise = self.motion(name, *straight_line(T_start, up, 20), q_start, 0.8, opening, carried)
-        q_above, ok = self.ik(above, rise.joints[-1])
+        q_above, ok = solve_far(self.ik, above, rise.joints[-1])
         if not ok:
             raise Unreachable(f"{name}: no IK solution above the goal (TCP at {np.round(above[:3, 3], 3).tolist()} m)")
         joints = np.linspace(rise.joints[-1], q_above, 60)

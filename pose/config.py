@@ -38,6 +38,7 @@ class FitConfig:
 
     icp: bool = True  # refine every hypothesis by ICP against the clamp mesh (False: centre + PCA only)
     trust_category: bool = True  # on rail -> upright in a hole, off rail -> on the table; False: try every pose
+    resting_poses: tuple[str, ...] = ()  # only these resting poses, whatever the category (a clamp fitted before)
     min_stable_probability: float = 0.02  # resting poses of the clamp less likely than this are not tried
     yaw_offsets: int = 8  # yaw candidates per resting pose: PCA axis + k * 2 pi / yaw_offsets
     coarse_keep: int = 8  # best-scoring starts that get a few ICP iterations ...

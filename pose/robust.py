@@ -82,6 +82,14 @@ def hypotheses_for(category_id: int, model: ClampModel) -> list[RestingPose]:
     return list(model.resting)
 
 
+def chosen_hypotheses(category_id: int, model: ClampModel, cfg: FitConfig) -> list[RestingPose]:
+    """The resting poses named in ``cfg.resting_poses`` when it names any (a clamp fitted in an earlier view),
+    else :func:`hypotheses_for` the category, or every resting pose when the category is not trusted."""
+    if cfg.resting_poses:
+        return [r for r in model.resting if r.name in cfg.resting_poses]
+    return hypotheses_for(category_id if cfg.trust_category else 0, model)
+
+
 def near_surface_start(
     P: FloatArray, model: ClampModel, resting: RestingPose, theta: float, cam: Camera, rounds: int = 1
 ) -> FloatArray:
@@ -258,7 +266,10 @@ def estimate_robust(
     starts: list[tuple[float, Start, FloatArray, FloatArray, Camera]] = []  # score, start, T_base_support, P, camera
     frames: dict[int, tuple[FloatArray, FloatArray, Camera, float]] = {}  # by plane: T_base_support, P, cam, axis
     whole: dict[int, FloatArray] = {}  # id of a plane's thinned points -> all its points
-    for resting in hypotheses_for(det.category_id if fcfg.trust_category else 0, sparse):
+    hypotheses = chosen_hypotheses(det.category_id, sparse, fcfg)
+    if not hypotheses:
+        return Skipped(index, f"no resting pose of the clamp is named {', '.join(fcfg.resting_poses)}")
+    for resting in hypotheses:
         plane = RAIL_PLANE if resting.in_hole else _known_plane(centre)
         if id(plane) not in frames:
             T_base_support = plane.frame(centre)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from demo.cleanup import LookConfig, fits, near, plausible
+from demo.cleanup import Cleanup, LookConfig, Memory, fits, near, plausible
 from pose.records import ObjectPose
 
 CFG = LookConfig()
@@ -43,8 +43,9 @@ def estimate(score: float, residual: float, inliers: float, fit_score: float = 0
         (estimate(0.3, 0.0017, 0.85), False, False, True),  # weak, confirmed by a tight fit
         (estimate(0.3, 0.0020, 0.85), False, False, False),  # weak, the fit is not tight enough
         (estimate(0.3, 0.0020, 0.75), False, True, True),  # ... but it fitted as well at this place before
-        (estimate(0.3, 0.0020, 0.75), True, False, False),  # kept_here relaxes strong detections only
+        (estimate(0.3, 0.0020, 0.75), True, False, True),  # ... or an earlier look kept a clamp here
         (estimate(0.3, 0.0026, 0.75), False, True, False),  # persistence never goes below the strong fit
+        (estimate(0.3, 0.0026, 0.75), True, False, False),  # ... nor does a weak detection where one was kept
     ],
 )
 def test_plausible(pose: ObjectPose, kept_here: bool, fitted_here: bool, expected: bool) -> None:
@@ -57,3 +58,37 @@ def test_fits_and_near() -> None:
     places = [np.array([0.5, 0.1, 0.0]), np.array([0.3, -0.2, 0.02])]
     assert near(np.array([0.5, 0.119, 0.0]), places) and not near(np.array([0.5, 0.121, 0.0]), places)
     assert not near(np.zeros(3), [])
+
+
+class Refitter:
+    """Stands in for demo.perception.Perception.refit_as: the estimate it gives for a resting pose."""
+
+    def __init__(self, found: ObjectPose | None) -> None:
+        self.found = found
+        self.asked: list[str] = []
+
+    def refit_as(self, pose: ObjectPose, capture: object, resting: str) -> ObjectPose | None:
+        self.asked.append(resting)
+        return self.found
+
+
+def memory_of(places: list[np.ndarray], resting: list[str], refitter: Refitter) -> Cleanup:
+    """A cleanup that remembers clamps kept at ``places`` in those resting poses (no world: nothing is over the bin)."""
+    cleanup = Cleanup.__new__(Cleanup)
+    cleanup.look_cfg, cleanup.perception, cleanup.memory = CFG, refitter, Memory()
+    cleanup.kept_places, cleanup.kept_resting = places, resting
+    cleanup.on_table = lambda p: True  # type: ignore[method-assign]
+    return cleanup
+
+
+def test_a_refused_estimate_is_fitted_again_in_the_resting_pose_kept_at_its_place() -> None:
+    good, bad = estimate(0.8, 0.0015, 0.9), estimate(0.8, 0.0035, 0.5)
+    places = [np.array([0.5, 0.1, 0.0]), np.array([0.3, -0.2, 0.0])]
+    refitter = Refitter(good)
+    cleanup = memory_of(places, ["on_side", "leaning"], refitter)
+    assert cleanup.in_kept_pose(bad, np.array([0.3, -0.19, 0.0]), None) is good
+    assert refitter.asked == ["leaning"]  # the pose kept at the nearer place
+    assert cleanup.in_kept_pose(bad, np.array([0.4, 0.0, 0.0]), None) is None  # nothing kept here
+    assert refitter.asked == ["leaning"]
+    assert memory_of(places, ["on_side", "leaning"], Refitter(bad)).in_kept_pose(bad, places[0], None) is None
+    assert memory_of([], [], refitter).in_kept_pose(bad, places[0], None) is None

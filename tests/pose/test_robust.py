@@ -177,6 +177,24 @@ def test_unknown_category_tries_every_resting_pose(camera: tuple[np.ndarray, np.
         assert np.linalg.norm(pose.position - T_true[:3, 3]) < 3e-4
 
 
+def test_named_resting_poses_are_the_only_ones_tried(camera: tuple[np.ndarray, np.ndarray]) -> None:
+    # a clamp fitted before in a known resting pose: only that one is tried, whatever the category says
+    K, _ = camera
+    R_s, z_s, name = _resting(2)
+    T_true = transform_from(rotation_about_z(-2.5) @ R_s, [0.27, 0.30, z_s])
+    depth, T_bc, box = _scene(T_true, K, (0.70, 0.55, 0.50))
+    (pose,) = estimate([(box, 0.8, 1)], depth, K, T_bc, config=RobustConfig(fit=FitConfig(resting_poses=(name,))))
+    assert pose.info["resting_pose"] == name
+    assert np.linalg.norm(pose.position - T_true[:3, 3]) < 3e-4
+    (other,) = estimate(
+        [(box, 0.8, 2)], depth, K, T_bc, config=RobustConfig(fit=FitConfig(resting_poses=("upright_in_hole",)))
+    )
+    assert other.info["resting_pose"] == "upright_in_hole"
+    nowhere = RobustConfig(fit=FitConfig(resting_poses=("floating",)))
+    poses, skipped = estimate_detailed([(box, 0.8, 2)], depth, K, T_bc, config=nowhere)
+    assert poses == [] and skipped[0].reason == "no resting pose of the clamp is named floating"
+
+
 def test_ransac_finds_a_table_that_is_not_where_the_model_says(camera: tuple[np.ndarray, np.ndarray]) -> None:
     K, _ = camera
     R_s, z_s, name = _resting(3)

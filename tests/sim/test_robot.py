@@ -50,6 +50,31 @@ def test_ik_round_trip_and_limits(panda) -> None:  # type: ignore[no-untyped-def
         np.testing.assert_array_equal(q_ik[robot.ARM_JOINTS :], q_init[robot.ARM_JOINTS :])  # fingers stay
 
 
+def test_ik_seeds_turn_towards_the_goal_with_the_fingers_given() -> None:
+    goal = np.eye(4)
+    goal[:3, 3] = [-0.5, 0.5, 0.1]
+    home, turned, reach = robot.ik_seeds(goal, np.array([0.02, 0.02]))
+    np.testing.assert_array_equal(home[: robot.ARM_JOINTS], robot.HOME_QPOS[: robot.ARM_JOINTS])
+    assert turned[0] == pytest.approx(3 * np.pi / 4) and reach[0] == pytest.approx(3 * np.pi / 4)
+    np.testing.assert_array_equal(turned[1 : robot.ARM_JOINTS], robot.HOME_QPOS[1 : robot.ARM_JOINTS])
+    np.testing.assert_array_equal(reach[1 : robot.ARM_JOINTS], robot.REACH_QPOS[1 : robot.ARM_JOINTS])
+    assert all(np.array_equal(q[robot.ARM_JOINTS :], [0.02, 0.02]) for q in (home, turned, reach))
+    goal[:3, 3] = [-0.5, -0.01, 0.1]  # behind the base: the bearing is held inside the first joint's limits
+    assert robot.ik_seeds(goal, np.zeros(2))[1][0] == pytest.approx(-robot.joint_limits()[0, 1])
+
+
+def test_a_far_goal_is_solved_from_the_seeds(panda) -> None:  # type: ignore[no-untyped-def]
+    from demo.motion import solve_far
+
+    a, yaw = 0.904, -2.774  # 0.75 m out, a hand yaw damped least squares does not reach from home
+    goal = np.eye(4)
+    goal[:3, :3] = np.array([[np.cos(yaw), np.sin(yaw), 0.0], [np.sin(yaw), -np.cos(yaw), 0.0], [0.0, 0.0, -1.0]])
+    goal[:3, 3] = [0.748 * np.cos(a), 0.748 * np.sin(a), 0.095]
+    q, ok = solve_far(lambda T, q0: robot.solve_ik(panda, T, q0), goal, robot.HOME_QPOS)
+    assert ok
+    np.testing.assert_allclose(robot.tcp_pose(q), goal, atol=1e-4)
+
+
 def test_link_poses_refuses_a_wrong_shape() -> None:
     with pytest.raises(ValueError, match=r"expected shape \(9,\)"):
         robot.link_poses(np.zeros(7))
