@@ -23,6 +23,10 @@ One attempt (:meth:`Cleanup.attempt`):
    (:func:`demo.planning.plan_cycle`) before the arm moves;
 4. grasp, lift, carry, release; then home, out of the camera's view.
 
+Before the table is called clear, one more look detects in zoomed windows of
+the picture as well (:meth:`detector.Detector.detect_zoomed`): it finds small,
+far clamps the whole picture misses.
+
 A clamp that was missed is retried differently, never identically: each
 further try of the same clamp (the estimate within :data:`SAME_CLAMP_M`)
 starts from the next entry of :data:`RETRIES`: lower, then the other half
@@ -166,10 +170,11 @@ class Cleanup:
         self.doubted = False  # the last look refused a strong detection where an earlier one kept a clamp
 
     # ------------------------------------------------------------- looking
-    def look(self) -> list[ObjectPose]:
-        """Clamp estimates from one capture at home, refused when their points do not fit a clamp."""
+    def look(self, zoomed: bool = False) -> list[ObjectPose]:
+        """Clamp estimates from one capture at home, refused when their points do not fit a clamp;
+        ``zoomed``: detected in zoomed windows of the picture too (small, far clamps)."""
         capture = self.world.capture()
-        poses, skipped = self.perception.estimate_detailed(capture, self.look_cfg.confirm_score)
+        poses, skipped = self.perception.estimate_detailed(capture, self.look_cfg.confirm_score, zoomed)
         cfg = self.look_cfg
         places = [p.T_base_object[:3, 3] for p in poses]
         ok = [plausible(p, cfg, near(q, self.kept_places), near(q, self.fitted_places)) for p, q in zip(poses, places)]
@@ -330,6 +335,8 @@ class Cleanup:
             poses = self.look()
             if not poses and (self.fitted_places or self.doubted):
                 poses = self.look()  # detections that may be clamps: a second look takes them or not
+            if not poses:
+                poses = self.look(zoomed=True)  # before the table is called clear: the small, far clamps
             if not poses:
                 break
             attempts.append(self.attempt(self.choose(poses)))

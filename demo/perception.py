@@ -145,10 +145,12 @@ class Perception:
         self.detector = detector(weights)
         self.min_score = min_score
 
-    def detections(self, capture: Capture, min_score: float | None = None) -> list[Any]:
-        """Detector output ``(bbox_xyxy, score, category_id)`` at or above ``min_score`` (default: the configured)."""
+    def detections(self, capture: Capture, min_score: float | None = None, zoomed: bool = False) -> list[Any]:
+        """Detector output ``(bbox_xyxy, score, category_id)`` at or above ``min_score`` (default: the configured);
+        ``zoomed`` adds the detections of zoomed windows (``Detector.detect_zoomed``)."""
         threshold = self.min_score if min_score is None else min_score
-        return [d for d in self.detector.detect(capture.rgb, conf=min(threshold, 0.25)) if d[1] >= threshold]
+        detect = self.detector.detect_zoomed if zoomed else self.detector.detect
+        return [d for d in detect(capture.rgb, conf=min(threshold, 0.25)) if d[1] >= threshold]
 
     def estimate(self, capture: Capture, min_score: float | None = None) -> list[Any]:
         """Clamp poses (pose.ObjectPose) in the base frame from one capture, detections from ``min_score`` up.
@@ -162,13 +164,16 @@ class Perception:
         """
         return self.estimate_detailed(capture, min_score)[0]
 
-    def estimate_detailed(self, capture: Capture, min_score: float | None = None) -> tuple[list[Any], list[Any]]:
-        """:meth:`estimate`, and the detections that gave no pose (``pose.records.Skipped``, with the reason)."""
+    def estimate_detailed(
+        self, capture: Capture, min_score: float | None = None, zoomed: bool = False
+    ) -> tuple[list[Any], list[Any]]:
+        """:meth:`estimate`, and the detections that gave no pose (``pose.records.Skipped``, with the reason);
+        ``zoomed``: from the detections of zoomed windows too."""
         from pose import estimate_detailed
         from pose.masks import with_dark_mask
         from pose.records import as_detection
 
-        dets = [as_detection(d, i) for i, d in enumerate(self.detections(capture, min_score))]
+        dets = [as_detection(d, i) for i, d in enumerate(self.detections(capture, min_score, zoomed))]
         if not dets:
             return [], []
         poses, skipped = estimate_detailed(dets, capture.depth, self.calib.K, self.calib.T_base_camera)

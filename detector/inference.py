@@ -33,7 +33,7 @@ from torch import Tensor
 from torchvision.ops import batched_nms
 
 from dataset import Category
-from detector import augment
+from detector import augment, tiles
 from detector.boxes import boxes_to_source
 from detector.checkpoint import (
     FORMAT,
@@ -292,6 +292,17 @@ class Detector:
         picking robot wants; ``agnostic=False`` gives COCO-style per-class output.
         """
         return self.detect_batch([image_rgb], conf, iou, agnostic)[0]
+
+    def detect_zoomed(self, image_rgb: Any, conf: float | None = None, zoom: float = 2.0) -> list[Detection]:
+        """:meth:`detect` on the whole image and on overlapping windows of ``1 / zoom`` its size, each
+        enlarged to the input size (:mod:`detector.tiles`): small, far objects the whole image misses."""
+        rgb = check_image(image_rgb)
+        height, width = rgb.shape[:2]
+        wins = tiles.windows(width, height, zoom)
+        crops = [np.ascontiguousarray(rgb[y0:y1, x0:x1]) for x0, y0, x1, y1 in wins]
+        found = self.detect_batch([rgb, *crops], conf)
+        passes = [found[0]] + [tiles.uncut(d, w, width, height) for d, w in zip(found[1:], wins)]
+        return tiles.merge(passes, self.post.iou)
 
     def detect_batch(
         self, images: list[Any], conf: float | None = None, iou: float | None = None, agnostic: bool = True

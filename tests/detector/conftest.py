@@ -1,17 +1,20 @@
-"""Fixtures of the detector tests: drawn data sets in datagen's COCO contract, one overfitted run."""
+"""Fixtures of the detector tests: drawn data sets in datagen's COCO contract, one overfitted run, one render."""
 
 from __future__ import annotations
 
 import dataclasses
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 
+from common.images import read_rgb
 from dataset import read_split
 from detector.config import AugmentConfig, TrainConfig
 from detector.toyset import write_toyset
 from detector.train import Configs, run_training
+from tests.conftest import REPO
 
 
 @pytest.fixture(scope="package", autouse=True)
@@ -61,3 +64,20 @@ def overfit_run(tmp_path_factory: pytest.TempPathFactory) -> dict[str, object]:
     )
     result = run_training(read_split(data, "train"), read_split(data, "train"), root / "run", configs, progress=False)
     return {"data": data, "run": root / "run", "result": result}
+
+
+@pytest.fixture(scope="session")
+def rendered_image(tmp_path_factory: pytest.TempPathFactory) -> np.ndarray:
+    """A 640x480 SAPIEN render: a held-out image when data/clamps-heldout is there, else one rendered now."""
+    held_out = sorted((REPO / "data" / "clamps-heldout" / "images" / "test").glob("*.png"))
+    if held_out:
+        return read_rgb(held_out[0])
+    from datagen.config import GenConfig
+    from datagen.generate import generate
+    from sim.sampling import SceneConfig
+
+    out = tmp_path_factory.mktemp("render") / "one"
+    scene = SceneConfig(min_clamps=4, max_clamps=6)
+    cfg = GenConfig(scenes=1, views=1, seed=23, splits=(0.0, 0.0, 1.0), depth_noise="none", scene=scene)
+    generate(cfg, out, workers=1)
+    return read_rgb(next((out / "images" / "test").glob("*.png")))

@@ -10,12 +10,10 @@ import pytest
 import torch
 from torchvision.ops import nms
 
-from common.images import read_rgb
 from dataset import Category
 from detector.config import DetectorError, ModelConfig, PostprocessConfig
 from detector.inference import DEFAULT_WEIGHTS, Detector, postprocess
 from detector.model import YoloNet
-from tests.conftest import REPO
 
 
 def random_predictions(seed: int, n: int = 400, c: int = 3) -> tuple[torch.Tensor, torch.Tensor]:
@@ -117,23 +115,6 @@ def test_detect_rejects_bad_arrays_with_clear_errors() -> None:
         det.detect(np.zeros((96, 128, 3), np.int64))
     with pytest.raises(DetectorError, match="numpy"):
         det.detect([[1, 2, 3]])
-
-
-@pytest.fixture(scope="module")
-def rendered_image(tmp_path_factory: pytest.TempPathFactory) -> np.ndarray:
-    """A 640x480 SAPIEN render: a held-out image when data/clamps-heldout is there, else one rendered now."""
-    held_out = sorted((REPO / "data" / "clamps-heldout" / "images" / "test").glob("*.png"))
-    if held_out:
-        return read_rgb(held_out[0])
-    from datagen.config import GenConfig
-    from datagen.generate import generate
-    from sim.sampling import SceneConfig
-
-    out = tmp_path_factory.mktemp("render") / "one"
-    scene = SceneConfig(min_clamps=4, max_clamps=6)
-    cfg = GenConfig(scenes=1, views=1, seed=23, splits=(0.0, 0.0, 1.0), depth_noise="none", scene=scene)
-    generate(cfg, out, workers=1)
-    return read_rgb(next((out / "images" / "test").glob("*.png")))
 
 
 def assert_same_detections(a: list, b: list) -> None:
