@@ -70,6 +70,10 @@ LIFTED_M = 0.03
 """A clamp at least this much higher than it started rose with the hand (m)."""
 IN_HAND_M = 0.06
 """A clamp within this distance of the TCP is in the hand (m)."""
+HIDDEN_VISIBLE = 0.15
+"""A clamp less visible than this to the camera at the start (fraction of its unoccluded pixels) is hidden."""
+LEFT_CAUSES = ("hidden", "not_detected", "given_up", "timeout", "lost")
+"""Why a reachable clamp is not in the bin at the end (:func:`left_cause`)."""
 
 
 Poses = dict[str, FloatArray]
@@ -158,6 +162,18 @@ def classify(
     if watch.sim_seconds > time_budget:
         return "timeout", target, disturbed
     return "dropped_outside_bin", target, disturbed
+
+
+def left_cause(clamp: dict[str, Any]) -> str | None:
+    """Why a report's reachable clamp (a ``clamp_records`` entry) is not in the bin, one of :data:`LEFT_CAUSES`:
+    its ``left`` reason with ``not_detected`` split by what the camera saw at the start (``hidden``: less
+    than :data:`HIDDEN_VISIBLE`), or ``lost`` when it is neither on the table nor in the bin; None when it
+    was placed or is out of reach."""
+    if clamp["placed"] or not clamp["reachable"]:
+        return None
+    if clamp["left"] == "not_detected" and (clamp["visible"] or 0.0) < HIDDEN_VISIBLE:
+        return "hidden"
+    return str(clamp["left"]) if clamp["left"] else "lost"
 
 
 def look_summary(poses: list[Any], kept: list[bool], skipped: list[Any], world: Any) -> dict[str, Any]:

@@ -37,7 +37,7 @@ from tqdm import tqdm
 
 from common.errors import InputError
 from common.files import write_json_atomic
-from demo.accounting import OUTCOMES
+from demo.accounting import LEFT_CAUSES, OUTCOMES, left_cause
 from demo.pipeline import DemoConfig, run_episode
 from demo.planning import PLANNERS
 from demo.skills import Skills, load_skills, teach
@@ -193,6 +193,7 @@ def summarise(cfg: BenchConfig, reports: dict[int, dict[str, Any]]) -> dict[str,
     placed_reachable = sum(r["placed_reachable"] for r in eps)
     failures: Counter[str] = Counter({name: 0 for name in OUTCOMES if name != "placed"})
     out_of_reach = 0  # attempts on clamps no grasp reaches: the robot cannot know, the bench does not blame it
+    left: Counter[str] = Counter({cause: 0 for cause in LEFT_CAUSES})  # reachable clamps not in the bin, why
     for r in eps:
         unreachable = {c["name"] for c in r["clamp_records"] if not c["reachable"]}
         for a in r["attempts"]:
@@ -204,6 +205,8 @@ def summarise(cfg: BenchConfig, reports: dict[int, dict[str, Any]]) -> dict[str,
         for c in r["clamp_records"]:
             if c["reachable"] and c["left"] in ("not_detected", "timeout"):
                 failures[c["left"]] += 1
+            if cause := left_cause(c):
+                left[cause] += 1
     wall = sum(r["wall_seconds"] for r in eps)
     sim = sum(r["sim_seconds"] for r in eps)
     return {
@@ -219,6 +222,7 @@ def summarise(cfg: BenchConfig, reports: dict[int, dict[str, Any]]) -> dict[str,
         "success_rate": round(placed_reachable / reachable, 4) if reachable else 0.0,
         "cleared_episodes": sum(r["placed_reachable"] == r["reachable"] for r in eps),
         "failures": dict(failures),
+        "left_on_table": dict(left),
         "attempts_out_of_reach": out_of_reach,
         "wall_seconds_per_clamp": round(wall / clamps, 2) if clamps else 0.0,
         "sim_seconds_per_clamp": round(sim / clamps, 2) if clamps else 0.0,

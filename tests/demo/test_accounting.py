@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from demo.accounting import Watch, classify, grasp_heading, moved, pose_errors
+from demo.accounting import Watch, classify, grasp_heading, left_cause, moved, pose_errors
 from geometry.transforms import rotation_about_z, transform_from
 
 
@@ -91,3 +91,21 @@ def test_pose_errors_use_the_grasped_axis() -> None:
     standing = np.eye(4)
     standing[:3, :3] = [[0, 0, 1], [0, 1, 0], [-1, 0, 0]]  # x up: the grasp aligns with y
     assert np.degrees(grasp_heading(standing)) == pytest.approx(90.0)
+
+
+@pytest.mark.parametrize(
+    ("placed", "reachable", "left", "visible", "cause"),
+    [
+        (True, True, None, 1.0, None),
+        (False, False, "not_detected", 1.0, None),  # out of reach: not the robot's fault
+        (False, True, "not_detected", 0.1, "hidden"),  # the camera saw a tenth of it at the start
+        (False, True, "not_detected", 0.6, "not_detected"),
+        (False, True, "not_detected", None, "hidden"),  # no visibility on record
+        (False, True, "given_up", 0.9, "given_up"),
+        (False, True, "timeout", 0.9, "timeout"),
+        (False, True, None, 0.9, "lost"),  # neither on the table nor in the bin
+    ],
+)
+def test_left_cause(placed: bool, reachable: bool, left: str | None, visible: float | None, cause: str | None) -> None:
+    clamp = {"name": "a", "placed": placed, "reachable": reachable, "left": left, "visible": visible}
+    assert left_cause(clamp) == cause

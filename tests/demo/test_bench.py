@@ -80,6 +80,9 @@ def test_the_bench_writes_every_episode_and_its_totals(pool_bench: Path) -> None
         "not_detected", "false_detection", "pose_error", "path_unreachable", "grasp_missed", "slipped",
         "dropped_outside_bin", "disturbed", "timeout",
     }  # fmt: skip
+    assert set(summary["left_on_table"]) == {"hidden", "not_detected", "given_up", "timeout", "lost"}
+    left = sum(c["reachable"] and not c["placed"] for r in reports for c in r["clamp_records"])
+    assert sum(summary["left_on_table"].values()) == left
     for r in reports:
         assert r["scene"] == "task" and 1 <= r["clamps"] <= 2
         assert r["attempts"], "every episode tried at least once"
