@@ -27,6 +27,11 @@ Before the table is called clear, one more look detects in zoomed windows of
 the picture as well (:meth:`detector.Detector.detect_zoomed`): it finds small,
 far clamps the whole picture misses.
 
+A grasp that closes on nothing also marks its estimate's resting pose as
+missed at that place: a later estimate there in a missed pose is fitted again
+in the other resting poses, and taken when that fit is plausible
+(:meth:`Cleanup.in_other_pose`).
+
 A clamp that was missed is retried differently, never identically: each
 further try of the same clamp (the estimate within :data:`SAME_CLAMP_M`)
 starts from the next entry of :data:`RETRIES`: lower, then the other half
@@ -132,6 +137,7 @@ class Memory:
 
     tried: list[tuple[np.ndarray, int]] = field(default_factory=list)  # (position (3,), tries)
     given_up: list[np.ndarray] = field(default_factory=list)
+    missed: list[tuple[np.ndarray, str]] = field(default_factory=list)  # (position, resting pose of a missed grasp)
 
     def tries(self, p: np.ndarray) -> int:
         return max((n for q, n in self.tried if np.linalg.norm(q - p) < SAME_CLAMP_M), default=0)
@@ -148,6 +154,13 @@ class Memory:
 
     def abandoned(self, p: np.ndarray) -> bool:
         return near(p, self.given_up)
+
+    def note_miss(self, p: np.ndarray, resting: str) -> None:
+        self.missed.append((p.copy(), resting))
+
+    def missed_poses(self, p: np.ndarray) -> set[str]:
+        """The resting poses of the grasps that closed on nothing at ``p`` (3,)."""
+        return {r for q, r in self.missed if np.linalg.norm(q - p) < SAME_CLAMP_M}
 
 
 class Cleanup:
@@ -181,6 +194,8 @@ class Cleanup:
         for i, (p, q) in enumerate(zip(poses, places)):
             if not ok[i] and (again := self.in_kept_pose(p, q, capture)) is not None:
                 poses[i], ok[i] = again, True
+            elif ok[i] and (other := self.in_other_pose(p, q, capture)) is not None:
+                poses[i] = other
         places = [p.T_base_object[:3, 3] for p in poses]
         kept = [p for p, k in zip(poses, ok) if k]
         self.kept_places += [q for q, k in zip(places, ok) if k]
@@ -214,10 +229,21 @@ class Cleanup:
         d = [float(np.linalg.norm(q - place)) for q in self.kept_places]
         if not d or min(d) >= SAME_CLAMP_M or not self.on_table(place):
             return None
-        again = self.perception.refit_as(pose, capture, self.kept_resting[int(np.argmin(d))])
+        again = self.perception.refit_as(pose, capture, (self.kept_resting[int(np.argmin(d))],))
         if again is None or not plausible(again, self.look_cfg, kept_here=True):
             return None
         return again
+
+    def in_other_pose(self, pose: ObjectPose, place: np.ndarray, capture: Any) -> ObjectPose | None:
+        """A kept estimate fitted again without the resting poses whose grasps closed on nothing at its place,
+        when it is in one of them and another fits plausibly; None otherwise."""
+        missed = self.memory.missed_poses(place)
+        if str(pose.info.get("resting_pose")) not in missed:
+            return None
+        other = self.perception.refit_without(pose, capture, missed)
+        if other is None or not plausible(other, self.look_cfg, kept_here=True):
+            return None
+        return other
 
     def on_table(self, p: np.ndarray) -> bool:
         """True when an estimated position (3,) is a clamp still to clear: not in the bin, not given up."""
@@ -240,8 +266,9 @@ class Cleanup:
         world.follow(path, segment_times(path, np.zeros((50, 3)), 1.0))
         world.settle(0.3)
 
-    def execute(self, cycle: planning.Cycle, watch: Watch) -> None:
-        """Grasp, lift, carry and let go, filling the ground-truth snapshots of ``watch`` on the way."""
+    def execute(self, cycle: planning.Cycle, watch: Watch) -> bool:
+        """Grasp, lift, carry and let go, filling the ground-truth snapshots of ``watch`` on the way; False
+        when the closed hand held nothing (then it opens again and does not lift)."""
         world = self.world
         world.set_gripper(cycle.grasp.opening)
         world.follow(cycle.pick.joints, cycle.pick.times)
@@ -252,7 +279,7 @@ class Cleanup:
         if self.holding_nothing():
             world.set_gripper(robot.FINGER_OPEN)
             world.settle(0.3)
-            return
+            return False
         world.follow(cycle.lift.joints, cycle.lift.times)
         watch.lifted = world.clamp_poses()
         world.follow(cycle.place.joints, cycle.place.times)
@@ -263,6 +290,7 @@ class Cleanup:
         world.set_gripper(robot.FINGER_OPEN)
         world.settle(1.0)
         world.limit_depenetration(None)
+        return True
 
     def holding_nothing(self) -> bool:
         """The robot's own sense: the fingers closed all the way."""
@@ -300,7 +328,8 @@ class Cleanup:
         if not failed:
             plan_name = f"{cycle.grasp.name} {cycle.pick.name} / {cycle.place.name}"
             self.frames[-1] = replace(frame, plans={"pick": cycle.pick.positions, "place": cycle.place.positions})
-            self.execute(cycle, watch)
+            if not self.execute(cycle, watch):
+                self.memory.note_miss(p, str(target.info.get("resting_pose")))
             self.memory.note(p)
             self.go_home()
         watch.after = world.clamp_poses()

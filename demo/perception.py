@@ -202,18 +202,23 @@ class Perception:
         found = {p.detection_index: p for p in estimate_detailed(dets, *view, config=config)[0]}
         return [with_inliers(found[i], capture.depth, self.calib) if i in found else None for i in range(len(dets))]
 
-    def refit_as(self, pose: Any, capture: Capture, resting: str) -> Any | None:
-        """``pose``'s detection estimated again in one resting pose of the clamp, ``resting``, or None.
+    def refit_as(self, pose: Any, capture: Capture, resting: tuple[str, ...]) -> Any | None:
+        """``pose``'s detection estimated again in the named resting poses of the clamp only, or None.
 
-        An earlier look fitted the clamp at this place in that pose: from look to look the depth noise
+        An earlier look fitted the clamp at this place in one pose: from look to look the depth noise
         sometimes lets another resting pose win a small or leaning clamp, and its fit is then refused.
+        Or a grasp planned on one pose missed: the other poses get their turn.
         """
         from pose.config import FitConfig
         from pose.records import Detection
 
         det = Detection(pose.bbox_xyxy, pose.score, pose.category_id)
-        found = self.refit([det], capture, FitConfig(resting_poses=(resting,)))[0]
+        found = self.refit([det], capture, FitConfig(resting_poses=resting))[0]
         return None if found is None else replace(found, detection_index=pose.detection_index)
+
+    def refit_without(self, pose: Any, capture: Capture, excluded: set[str]) -> Any | None:
+        """:meth:`refit_as` in every resting pose of the clamp but those ``excluded`` (names)."""
+        return self.refit_as(pose, capture, other_resting_poses(excluded))
 
     def split(self, pose: Any, capture: Capture) -> list[Any]:
         """The pose's depth pixels cut in two (2-means on their base-frame xy), each half estimated on its own;
@@ -229,6 +234,13 @@ class Perception:
             dets.append(Detection(pose.bbox_xyxy, pose.score, pose.category_id, cv2.dilate(mask, np.ones((3, 3))) > 0))
         halves = [h for h in self.refit(dets, capture) if h is not None and not fits_badly(h)]
         return [replace(h, detection_index=pose.detection_index) for h in halves]
+
+
+def other_resting_poses(excluded: set[str]) -> tuple[str, ...]:
+    """The names of the clamp's resting poses (``pose.clamp_model``) not in ``excluded``."""
+    from pose.clamp_model import clamp_model
+
+    return tuple(r.name for r in clamp_model().resting if r.name not in excluded)
 
 
 def fits_badly(pose: Any) -> bool:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -65,10 +67,15 @@ class Refitter:
 
     def __init__(self, found: ObjectPose | None) -> None:
         self.found = found
-        self.asked: list[str] = []
+        self.asked: list[tuple[str, ...]] = []
+        self.excluded: list[set[str]] = []
 
-    def refit_as(self, pose: ObjectPose, capture: object, resting: str) -> ObjectPose | None:
+    def refit_as(self, pose: ObjectPose, capture: object, resting: tuple[str, ...]) -> ObjectPose | None:
         self.asked.append(resting)
+        return self.found
+
+    def refit_without(self, pose: ObjectPose, capture: object, excluded: set[str]) -> ObjectPose | None:
+        self.excluded.append(excluded)
         return self.found
 
 
@@ -87,8 +94,29 @@ def test_a_refused_estimate_is_fitted_again_in_the_resting_pose_kept_at_its_plac
     refitter = Refitter(good)
     cleanup = memory_of(places, ["on_side", "leaning"], refitter)
     assert cleanup.in_kept_pose(bad, np.array([0.3, -0.19, 0.0]), None) is good
-    assert refitter.asked == ["leaning"]  # the pose kept at the nearer place
+    assert refitter.asked == [("leaning",)]  # the pose kept at the nearer place
     assert cleanup.in_kept_pose(bad, np.array([0.4, 0.0, 0.0]), None) is None  # nothing kept here
-    assert refitter.asked == ["leaning"]
+    assert refitter.asked == [("leaning",)]
     assert memory_of(places, ["on_side", "leaning"], Refitter(bad)).in_kept_pose(bad, places[0], None) is None
     assert memory_of([], [], refitter).in_kept_pose(bad, places[0], None) is None
+
+
+def test_after_a_missed_grasp_the_other_resting_poses_get_their_turn() -> None:
+    place = np.array([0.5, 0.1, 0.0])
+    kept = replace(estimate(0.8, 0.0015, 0.9), info={"inliers": 0.9, "fit_score": 0.004, "resting_pose": "on_side"})
+    other = replace(kept, info={**kept.info, "resting_pose": "leaning"})
+    refitter = Refitter(other)
+    cleanup = memory_of([], [], refitter)
+    assert cleanup.in_other_pose(kept, place, None) is None  # no grasp missed here yet
+    cleanup.memory.note_miss(place, "on_side")
+    assert (
+        cleanup.memory.missed_poses(place + 0.01) == {"on_side"} and cleanup.memory.missed_poses(place + 0.1) == set()
+    )
+    assert cleanup.in_other_pose(kept, place + 0.005, None) is other
+    assert refitter.excluded == [{"on_side"}]
+    assert cleanup.in_other_pose(other, place, None) is None  # its pose has not missed
+    worse = replace(other, residual=0.0035)
+    assert memory_of([], [], Refitter(worse)).in_other_pose(kept, place, None) is None  # no miss noted there
+    stays = memory_of([], [], Refitter(worse))
+    stays.memory.note_miss(place, "on_side")
+    assert stays.in_other_pose(kept, place, None) is None  # the other poses do not fit: the estimate stays
