@@ -229,10 +229,7 @@ class Cleanup:
         d = [float(np.linalg.norm(q - place)) for q in self.kept_places]
         if not d or min(d) >= SAME_CLAMP_M or not self.on_table(place):
             return None
-        again = self.perception.refit_as(pose, capture, (self.kept_resting[int(np.argmin(d))],))
-        if again is None or not plausible(again, self.look_cfg, kept_here=True):
-            return None
-        return again
+        return self.confirmed(self.perception.refit_as(pose, capture, (self.kept_resting[int(np.argmin(d))],)))
 
     def in_other_pose(self, pose: ObjectPose, place: np.ndarray, capture: Any) -> ObjectPose | None:
         """A kept estimate fitted again without the resting poses whose grasps closed on nothing at its place,
@@ -240,10 +237,11 @@ class Cleanup:
         missed = self.memory.missed_poses(place)
         if str(pose.info.get("resting_pose")) not in missed:
             return None
-        other = self.perception.refit_without(pose, capture, missed)
-        if other is None or not plausible(other, self.look_cfg, kept_here=True):
-            return None
-        return other
+        return self.confirmed(self.perception.refit_without(pose, capture, missed))
+
+    def confirmed(self, refit: ObjectPose | None) -> ObjectPose | None:
+        """A refit estimate at a place where a clamp was kept, when it fits plausibly there; else None."""
+        return refit if refit is not None and plausible(refit, self.look_cfg, kept_here=True) else None
 
     def on_table(self, p: np.ndarray) -> bool:
         """True when an estimated position (3,) is a clamp still to clear: not in the bin, not given up."""

@@ -266,11 +266,10 @@ def ik_seeds(T_base_tcp: np.ndarray, fingers: np.ndarray) -> list[np.ndarray]:
     """
     lim = joint_limits()[0]
     towards = float(np.clip(np.arctan2(T_base_tcp[1, 3], T_base_tcp[0, 3]), lim[0], lim[1]))
-    seeds = []
-    for q in (HOME_QPOS, HOME_QPOS, REACH_QPOS):
-        seeds.append(np.concatenate([q[:ARM_JOINTS], fingers]))
-    seeds[1][0] = seeds[2][0] = towards
-    return seeds
+    home = np.concatenate([HOME_QPOS[:ARM_JOINTS], fingers])
+    turned, reach = home.copy(), np.concatenate([REACH_QPOS[:ARM_JOINTS], fingers])
+    turned[0] = reach[0] = towards
+    return [home, turned, reach]
 
 
 def ik_solver() -> Any:
