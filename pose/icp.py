@@ -155,24 +155,25 @@ def visible_samples_batch(
 
 
 def robust_weights(dist: FloatArray, huber: float, trim: float) -> FloatArray:
-    """Huber weights ``min(1, huber / d)`` with the worst ``1 - trim`` fraction set to 0; (n,)."""
+    """Huber weights ``min(1, huber / d)`` with the worst ``1 - trim`` fraction of each row set to 0; (..., n)."""
     w = np.minimum(1.0, huber / np.maximum(dist, 1e-12))
-    if trim < 1.0 and len(dist) > 4:
-        w[dist > quantile(dist, trim)] = 0.0
+    if trim < 1.0 and dist.shape[-1] > 4:
+        w[dist > quantile(dist, trim)[..., None]] = 0.0
     return w
 
 
-def quantile(x: FloatArray, q: float) -> float:
-    """``np.quantile(x, q)`` (linear method) of finite values (n,), by one partial sort; the same bits."""
-    v = (len(x) - 1) * q
-    lo = min(int(np.floor(v)), len(x) - 1)
-    hi = min(lo + 1, len(x) - 1)
-    part = np.partition(x, (lo, hi))
-    a, b = part[lo], part[hi]
+def quantile(x: FloatArray, q: float) -> FloatArray:
+    """``np.quantile(x, q, axis=-1)`` (linear method) of finite values (..., n), by one partial sort; the same bits."""
+    n = x.shape[-1]
+    v = (n - 1) * q
+    lo = min(int(np.floor(v)), n - 1)
+    hi = min(lo + 1, n - 1)
+    part = np.partition(x, (lo, hi), axis=-1)
+    a, b = part[..., lo], part[..., hi]
     g = v - lo
     diff = b - a
     # numpy's lerp: a + (b - a) g below g = 0.5, b - (b - a)(1 - g) from there
-    return float(b - diff * (1.0 - g) if g >= 0.5 else a + diff * g)
+    return np.asarray(b - diff * (1.0 - g) if g >= 0.5 else a + diff * g)
 
 
 def nearest_visible(
@@ -196,12 +197,27 @@ def match(
     points: FloatArray, model: ClampModel, T: FloatArray, visible: BoolArray
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Nearest visible samples (n, 3) and their normals (n, 3) in the support frame, and distances (n,)."""
-    R, p = T[:3, :3], T[:3, 3]
-    local = (points - p) @ R  # R^T (x - p), row by row
-    tree, sel = model.subset_tree(visible)
-    dist, j = tree.query(local)
-    k = sel[j]
-    return model.points[k] @ R.T + p, model.normals[k] @ R.T, np.asarray(dist, dtype=np.float64)
+    q, n, dist = match_many(points, model, T[None], [visible])
+    return q[0], n[0], dist[0]
+
+
+def match_many(
+    points: FloatArray, model: ClampModel, T: FloatArray, visible: Sequence[BoolArray] | BoolArray
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """:func:`match` of the same points (n, 3) at ``b`` poses (b, 4, 4), one k-d tree query per pose.
+
+    Returns the matched samples and their normals (b, n, 3) in the support frame, and distances (b, n).
+    """
+    R, p = T[:, :3, :3], T[:, None, :3, 3]
+    local = (points[None] - p) @ R  # R^T (x - p), row by row
+    k = np.empty(local.shape[:2], dtype=np.intp)
+    dist = np.empty(local.shape[:2])
+    for a, vis in enumerate(visible):
+        tree, sel = model.subset_tree(vis)
+        dist[a], j = tree.query(local[a])
+        k[a] = sel[j]
+    Rt = np.swapaxes(R, 1, 2)
+    return model.points[k] @ Rt + p, model.normals[k] @ Rt, dist
 
 
 def gauss_newton_step(
@@ -212,21 +228,34 @@ def gauss_newton_step(
     Point-to-plane rows ``-[n_x, n_y, n_y (q_x - c_x) - n_x (q_y - c_y)]`` and, weighted by
     ``beta``, point-to-point rows ``-[1, 0, -(q_y - c_y)]``, ``-[0, 1, q_x - c_x]``.
     """
-    sw = float(w.sum())
-    c = (w[:, None] * q[:, :2]).sum(axis=0) / sw
-    dx, dy = q[:, 0] - c[0], q[:, 1] - c[1]
-    sb, m = np.sqrt(beta), len(w)
-    J = np.empty((3 * m, 3))
-    J[:m, 0], J[:m, 1], J[:m, 2] = -n[:, 0], -n[:, 1], -(n[:, 1] * dx - n[:, 0] * dy)
-    J[m : 2 * m, 0], J[m : 2 * m, 1], J[m : 2 * m, 2] = -sb, -0.0, sb * dy
-    J[2 * m :, 0], J[2 * m :, 1], J[2 * m :, 2] = -0.0, -sb, -(sb * dx)
-    d = p - q
-    r = np.concatenate([np.einsum("ij,ij->i", n, d), sb * d[:, 0], sb * d[:, 1]])
-    W = np.concatenate([w, w, w])
-    A = J.T @ (W[:, None] * J) + 1e-12 * np.eye(3)
-    step = np.linalg.solve(A, -J.T @ (W * r))
-    dof = max(float(W.sum()) - 3.0, 1.0)
-    return step, c, A, float(np.sum(W * r**2) / dof)
+    step, c, A, s2 = gauss_newton_steps(p, q[None], n[None], w[None], beta)
+    return step[0], c[0], A[0], float(s2[0])
+
+
+def gauss_newton_steps(
+    p: FloatArray, q: FloatArray, n: FloatArray, w: FloatArray, beta: float
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """:func:`gauss_newton_step` of ``b`` matchings of the same points ``p`` (m, 3) at once.
+
+    ``q``, ``n`` (b, m, 3) and ``w`` (b, m); returns steps (b, 3), pivots (b, 2), normal matrices
+    (b, 3, 3) and residual variances (b,).  Every row is computed as it would be alone.
+    """
+    sw = w.sum(axis=1)
+    c = (w[..., None] * q[..., :2]).sum(axis=1) / sw[:, None]
+    dx, dy = q[..., 0] - c[:, None, 0], q[..., 1] - c[:, None, 1]
+    sb, b, m = np.sqrt(beta), len(w), w.shape[1]
+    J = np.empty((b, 3 * m, 3))
+    J[:, :m, 0], J[:, :m, 1], J[:, :m, 2] = -n[..., 0], -n[..., 1], -(n[..., 1] * dx - n[..., 0] * dy)
+    J[:, m : 2 * m, 0], J[:, m : 2 * m, 1], J[:, m : 2 * m, 2] = -sb, -0.0, sb * dy
+    J[:, 2 * m :, 0], J[:, 2 * m :, 1], J[:, 2 * m :, 2] = -0.0, -sb, -(sb * dx)
+    d = p[None] - q
+    r = np.concatenate([np.einsum("bij,bij->bi", n, d), sb * d[..., 0], sb * d[..., 1]], axis=1)
+    W = np.concatenate([w, w, w], axis=1)
+    Jt = np.swapaxes(J, 1, 2)
+    A = Jt @ (W[..., None] * J) + 1e-12 * np.eye(3)
+    step = np.linalg.solve(A, -(Jt @ (W * r)[..., None]))[..., 0]
+    dof = np.maximum(W.sum(axis=1) - 3.0, 1.0)
+    return step, c, A, np.sum(W * r**2, axis=1) / dof
 
 
 def icp(
@@ -265,9 +294,10 @@ def icp_many(
 ) -> list[Fit]:
     """:func:`icp` from each ``(resting, theta, t)`` of ``starts``, the same points and camera: one fit per start.
 
-    The fits run side by side, one z-buffer call per iteration for all that still move;
-    each follows exactly the path it would follow alone.  ``visible`` (m,) per start, where
-    given, is :func:`visible_samples` at the start pose (already known: not found again).
+    The fits run side by side, one z-buffer call and one batch of Gauss-Newton steps per
+    iteration for all that still move; each follows exactly the path it would follow alone.
+    ``visible`` (m,) per start, where given, is :func:`visible_samples` at the start pose
+    (already known: not found again).
     """
     restings = [s[0] for s in starts]
     thetas = [float(s[1]) for s in starts]
@@ -282,18 +312,21 @@ def icp_many(
         todo = [a for a, v in enumerate(known) if v is None]
         found = iter(visible_samples_batch(model, Ts[todo], cam, None, see_through_tolerance)[0] if todo else ())
         vis = [v if v is not None else next(found) for v in known]
-        moving = []
-        for a, i in enumerate(active):
+        for i in active:
             done[i] = it
-            q, n, dist = match(points, model, Ts[a], vis[a])
-            w = robust_weights(dist, huber, trim)
-            if w.sum() < 3:
-                continue
-            step, c, _, _ = gauss_newton_step(points, q, n, w, beta)
-            dth = float(np.clip(step[2], -0.3, 0.3))
-            ts[i] = rotation_about_z(dth)[:2, :2] @ (ts[i] - c) + c + step[:2]
+        q, n, dist = match_many(points, model, Ts, vis)
+        w = robust_weights(dist, huber, trim)
+        ok = np.flatnonzero(w.sum(axis=1) >= 3)  # too few weighted pairs: the fit stops where it is
+        if not len(ok):
+            break
+        step, c, _, _ = gauss_newton_steps(points, q[ok], n[ok], w[ok], beta)
+        moving = []
+        for a, st, ci in zip(ok, step, c):
+            i = active[a]
+            dth = float(np.clip(st[2], -0.3, 0.3))
+            ts[i] = rotation_about_z(dth)[:2, :2] @ (ts[i] - ci) + ci + st[:2]
             thetas[i] += dth
-            if not (abs(dth) < tol and np.linalg.norm(step[:2]) < tol):
+            if not (abs(dth) < tol and np.linalg.norm(st[:2]) < tol):
                 moving.append(i)
         active = moving
     poses = list(zip(restings, thetas, ts))
@@ -338,17 +371,19 @@ def evaluate_fits(
     """:func:`evaluate_fit` of each ``(resting, theta, t)`` of ``poses`` (one z-buffer call for all)."""
     Ts = np.stack([pose_matrix(r, float(th), t) for r, th, t in poses])
     vis, frac = visible_samples_batch(model, Ts, cam, depth, see_through_tolerance)
+    q, n, dist = match_many(points, model, Ts, vis)
+    w = robust_weights(dist, huber, trim)
+    ok = np.flatnonzero(w.sum(axis=1) >= 3)
+    cov = np.full((len(poses), 3, 3), np.inf)
+    if len(ok):
+        _, c, A, s2 = gauss_newton_steps(points, q[ok], n[ok], w[ok], beta)
+        for a, ca, Aa, s2a in zip(ok, c, A, s2):
+            lever = np.asarray(poses[a][2]) - ca
+            G = np.array([[1.0, 0.0, -lever[1]], [0.0, 1.0, lever[0]], [0.0, 0.0, 1.0]])
+            cov[a] = G @ (s2a * np.linalg.inv(Aa)) @ G.T
     fits = []
     for a, (resting, theta, t) in enumerate(poses):
-        q, n, dist = match(points, model, Ts[a], vis[a])
-        w = robust_weights(dist, huber, trim)
-        cov = np.full((3, 3), np.inf)
-        if w.sum() >= 3:
-            _, c, A, s2 = gauss_newton_step(points, q, n, w, beta)
-            lever = np.asarray(t) - c
-            G = np.array([[1.0, 0.0, -lever[1]], [0.0, 1.0, lever[0]], [0.0, 0.0, 1.0]])
-            cov = G @ (s2 * np.linalg.inv(A)) @ G.T
         its = 0 if iterations is None else iterations[a]
         t64 = np.asarray(t, dtype=np.float64)
-        fits.append(Fit(resting, float(theta), t64, dist, w, cov, float(frac[a]), its, vis[a]))
+        fits.append(Fit(resting, float(theta), t64, dist[a], w[a], cov[a], float(frac[a]), its, vis[a]))
     return fits

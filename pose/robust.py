@@ -90,25 +90,19 @@ def chosen_hypotheses(category_id: int, model: ClampModel, cfg: FitConfig) -> li
     return hypotheses_for(category_id if cfg.trust_category else 0, model)
 
 
-def near_surface_start(
-    P: FloatArray, model: ClampModel, resting: RestingPose, theta: float, cam: Camera, rounds: int = 1
+def near_surface_starts(
+    P: FloatArray, model: ClampModel, restings: list[RestingPose], thetas: FloatArray, cam: Camera, rounds: int = 1
 ) -> FloatArray:
-    """Origin x, y (2,) that centres the *visible* model surface on the points' robust centre.
+    """Origins x, y (b, 2) that centre the *visible* model surface on the points' robust centre, one per start
+    ``(restings[i], thetas[i])`` (yaw in rad).
 
     ``t = c_points - c_visible(R, t)``, iterated ``rounds`` times because what is visible
     depends (a little) on where the clamp stands.
     """
-    return near_surface_starts(P, model, resting, np.array([theta]), cam, rounds)[0]
-
-
-def near_surface_starts(
-    P: FloatArray, model: ClampModel, resting: RestingPose, thetas: FloatArray, cam: Camera, rounds: int = 1
-) -> FloatArray:
-    """:func:`near_surface_start` for every yaw of ``thetas`` (b,) (rad) at once; origins (b, 2)."""
     centre = trimmed_centre(P)[:2]
     t = np.repeat(centre[None], len(thetas), axis=0)
     for _ in range(rounds):
-        Ts = np.stack([pose_matrix(resting, float(th), ti) for th, ti in zip(thetas, t)])
+        Ts = np.stack([pose_matrix(r, float(th), ti) for r, th, ti in zip(restings, thetas, t)])
         vis, _ = visible_samples_batch(model, Ts, cam, None, 0.0)
         for i, T in enumerate(Ts):
             pts = model.points[vis[i]] if vis[i].sum() >= 3 else model.points
@@ -128,18 +122,19 @@ class Start(NamedTuple):
 def start_scores(
     P: FloatArray,
     model: ClampModel,
-    resting: RestingPose,
+    restings: list[RestingPose],
     thetas: FloatArray,
     ts: FloatArray,
     cam: Camera,
     depth: FloatArray,
     cfg: FitConfig,
 ) -> tuple[list[float], BoolArray]:
-    """:func:`fit_score` of :func:`~pose.icp.evaluate_fit` at each start (b,), the score only, and visibility (b, m).
+    """:func:`fit_score` of :func:`~pose.icp.evaluate_fit` at each start ``(restings[i], thetas[i], ts[i])``, the
+    score only, and visibility (b, m).
 
     Distances beyond ``truncate`` count as ``truncate``, so the search for them stops there.
     """
-    Ts = np.stack([pose_matrix(resting, float(th), t) for th, t in zip(thetas, ts)])
+    Ts = np.stack([pose_matrix(r, float(th), t) for r, th, t in zip(restings, thetas, ts)])
     vis, frac = visible_samples_batch(model, Ts, cam, depth, cfg.free_space_tolerance)
     scores = []
     for i, T in enumerate(Ts):
@@ -269,6 +264,7 @@ def estimate_robust(
     hypotheses = chosen_hypotheses(det.category_id, sparse, fcfg)
     if not hypotheses:
         return Skipped(index, f"no resting pose of the clamp is named {', '.join(fcfg.resting_poses)}")
+    candidates: list[tuple[int, RestingPose, float]] = []  # plane, resting pose, yaw: in hypothesis order
     for resting in hypotheses:
         plane = RAIL_PLANE if resting.in_hole else _known_plane(centre)
         if id(plane) not in frames:
@@ -285,11 +281,16 @@ def estimate_robust(
         else:
             alpha = axis - sparse.footprint_axis(resting)
             thetas = [alpha + 2.0 * np.pi * k / fcfg.yaw_offsets for k in range(fcfg.yaw_offsets)]
-        th = np.asarray(thetas, dtype=np.float64)
-        ts = near_surface_starts(whole[id(P)], sparse, resting, th, cam)
-        scores, vis = start_scores(P, sparse, resting, th, ts, cam, view.depth, fcfg)
-        for theta, t, score, v in zip(thetas, ts, scores, vis):
-            starts.append((score, Start(resting, float(theta), t, v), T_base_support, P, cam))
+        candidates += [(id(plane), resting, float(th)) for th in thetas]
+    scored: dict[int, Any] = {}  # index into candidates -> start with its score; one batch per plane
+    for key, (T_base_support, P, cam, _) in frames.items():
+        idx = [i for i, c in enumerate(candidates) if c[0] == key]
+        rest, th = [candidates[i][1] for i in idx], np.array([candidates[i][2] for i in idx])
+        ts = near_surface_starts(whole[id(P)], sparse, rest, th, cam)
+        scores, vis = start_scores(P, sparse, rest, th, ts, cam, view.depth, fcfg)
+        for i, r, theta, t, score, v in zip(idx, rest, th, ts, scores, vis):
+            scored[i] = (score, Start(r, float(theta), t, v), T_base_support, P, cam)
+    starts += [scored[i] for i in range(len(candidates))]
     # 6. ICP from the most promising starts, then the best fit wins
     starts.sort(key=lambda s: s[0])
     ranked: list[tuple[float, Fit, FloatArray, FloatArray, Camera]] = []

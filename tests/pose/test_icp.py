@@ -11,6 +11,7 @@ from pose.icp import (
     Camera,
     evaluate_fit,
     gauss_newton_step,
+    gauss_newton_steps,
     icp,
     icp_many,
     match,
@@ -75,10 +76,29 @@ def test_gauss_newton_step_recovers_a_small_motion() -> None:
     assert A.shape == (3, 3) and 0.0 < s2 < 1e-9  # residual variance before the step: micrometres
 
 
+def test_gauss_newton_steps_are_the_single_steps_row_by_row() -> None:
+    rng = np.random.default_rng(16)
+    p = rng.uniform(-0.02, 0.02, (150, 3))
+    q = p[None] + rng.normal(0.0, 1e-3, (4, 150, 3))
+    n = rng.normal(size=(4, 150, 3))
+    n /= np.linalg.norm(n, axis=2, keepdims=True)
+    w = robust_weights(np.linalg.norm(p[None] - q, axis=2), 0.0015, 0.9)
+    steps, pivots, As, s2s = gauss_newton_steps(p, q, n, w, 0.1)
+    for k in range(4):
+        step, pivot, A, s2 = gauss_newton_step(p, q[k], n[k], w[k], 0.1)
+        np.testing.assert_array_equal(steps[k], step)
+        np.testing.assert_array_equal(pivots[k], pivot)
+        np.testing.assert_array_equal(As[k], A)
+        assert s2s[k] == s2
+
+
 def test_robust_weights() -> None:
     d = np.array([0.0005, 0.001, 0.003, 0.006, 0.02])
     np.testing.assert_allclose(robust_weights(d, 0.0015, 1.0), [1.0, 1.0, 0.5, 0.25, 0.075])
     np.testing.assert_allclose(robust_weights(d, 0.0015, 0.8), [1.0, 1.0, 0.5, 0.25, 0.0])
+    # row by row: each row trimmed at its own quantile
+    rows = np.stack([d, d[::-1] * 2.0])
+    np.testing.assert_array_equal(robust_weights(rows, 0.0015, 0.8)[1], robust_weights(d[::-1] * 2.0, 0.0015, 0.8))
 
 
 def test_covariance_grows_with_noise() -> None:
@@ -206,3 +226,5 @@ def test_quantile_is_numpys() -> None:
         x = rng.exponential(0.002, n)
         for q in (0.0, 0.1, 0.5, 0.9, 0.95, 1.0):
             assert quantile(x, q) == float(np.quantile(x, q))
+    x = rng.exponential(0.002, (3, 191))
+    np.testing.assert_array_equal(quantile(x, 0.9), np.quantile(x, 0.9, axis=1))
