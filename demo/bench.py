@@ -208,6 +208,7 @@ def summarise(cfg: BenchConfig, reports: dict[int, dict[str, Any]]) -> dict[str,
             if cause := left_cause(c):
                 left[cause] += 1
     wall = sum(r["wall_seconds"] for r in eps)
+    calibration = sum(r.get("calibration_seconds", 0.0) for r in eps)
     sim = sum(r["sim_seconds"] for r in eps)
     return {
         "episodes": len(eps),
@@ -225,6 +226,7 @@ def summarise(cfg: BenchConfig, reports: dict[int, dict[str, Any]]) -> dict[str,
         "left_on_table": dict(left),
         "attempts_out_of_reach": out_of_reach,
         "wall_seconds_per_clamp": round(wall / clamps, 2) if clamps else 0.0,
+        "calibration_seconds_per_clamp": round(calibration / clamps, 2) if clamps else 0.0,
         "sim_seconds_per_clamp": round(sim / clamps, 2) if clamps else 0.0,
         "per_episode": [
             {
@@ -319,10 +321,14 @@ def bench(
             bar.set_postfix(success=f"{summary['success_rate']:.3f}", cleared=summary["cleared_episodes"])
             bar.update(1)
     summary = write_summary(cfg, out, reports, "complete")
+    wall = time.perf_counter() - t0
+    run_clamps = sum(reports[k]["clamps"] for k, _ in todo)
     summary["last_run"] = {
         "workers": workers,
         "episodes": len(todo),
-        "wall_seconds": round(time.perf_counter() - t0, 1),
+        "wall_seconds": round(wall, 1),
+        # the bench's own time per clamp: with K workers about 1 / K of an episode's wall per clamp
+        "wall_seconds_per_clamp": round(wall / run_clamps, 2) if run_clamps else 0.0,
     }
     write_json_atomic(out / "bench.json", summary, indent=2)
     return summary
@@ -339,6 +345,16 @@ def format_summary(s: dict[str, Any]) -> str:
             f" {s['cleared_episodes']} of {s['episodes']} tables cleared;"
             f" {s['clamps'] - s['reachable']} of {s['clamps']} clamps out of reach",
             f"  failures: {fails}",
-            f"  {s['wall_seconds_per_clamp']:.2f} s wall and {s['sim_seconds_per_clamp']:.1f} s simulated per clamp",
+            f"  {s['wall_seconds_per_clamp']:.2f} s wall per clamp in its episode "
+            f"({s['calibration_seconds_per_clamp']:.2f} s of it the episode's calibration), "
+            f"{s['sim_seconds_per_clamp']:.1f} s simulated",
+            *(
+                [
+                    f"  this run: {run['episodes']} episodes on {run['workers']} workers in {run['wall_seconds']:.0f} s, "
+                    f"{run['wall_seconds_per_clamp']:.2f} s of the bench's time per clamp"
+                ]
+                if (run := s.get("last_run")) and run["episodes"]
+                else []
+            ),
         ]
     )

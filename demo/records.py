@@ -59,6 +59,7 @@ class Report:
     calibration: dict[str, float] = field(default_factory=dict)
     skill_files: dict[str, str] = field(default_factory=dict)  # skills read from files (--skill), not taught
     wall_seconds: float = 0.0
+    calibration_seconds: float = 0.0  # of the wall time: the camera's calibration (0 when one was reused)
     sim_seconds: float = 0.0
 
     def to_dict(self) -> dict[str, Any]:

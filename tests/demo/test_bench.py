@@ -31,6 +31,7 @@ def results(out: Path) -> list[dict[str, Any]]:
     for path in sorted((out / "episodes").glob("*/report.json")):
         report = json.loads(path.read_text())
         report.pop("wall_seconds")
+        report.pop("calibration_seconds")
         for a in report["attempts"]:
             a.pop("wall_seconds")
         reports.append(report)
@@ -83,6 +84,9 @@ def test_the_bench_writes_every_episode_and_its_totals(pool_bench: Path) -> None
     assert set(summary["left_on_table"]) == {"hidden", "not_detected", "given_up", "timeout", "lost"}
     left = sum(c["reachable"] and not c["placed"] for r in reports for c in r["clamp_records"])
     assert sum(summary["left_on_table"].values()) == left
+    # every episode calibrates its camera, inside its wall time; the bench's own time per clamp is the last run's
+    assert 0.0 < summary["calibration_seconds_per_clamp"] < summary["wall_seconds_per_clamp"]
+    assert summary["last_run"]["episodes"] == 2 and summary["last_run"]["wall_seconds_per_clamp"] > 0.0
     for r in reports:
         assert r["scene"] == "task" and 1 <= r["clamps"] <= 2
         assert r["attempts"], "every episode tried at least once"
