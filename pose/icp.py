@@ -104,17 +104,13 @@ def visible_samples_batch(
     b, m = len(T_support_object), len(model.points)
     frac = np.ones(b)
     vis = np.zeros(b * m, dtype=bool)
-    kept, cam_pts = [], []
-    for i in range(b):
-        T = cam.T_camera_support @ T_support_object[i]
-        R, p = T[:3, :3], T[:3, 3]
-        # the normal faces the camera: n_c . (-x_c) > 0 <=> n . x + n . (R^T p) < 0 in the object frame
-        f = np.flatnonzero(model.normal_offsets + model.normals @ (R.T @ p) < 0)
-        kept.append(f + i * m)
-        cam_pts.append(model.points[f] @ R.T + p)
-    x = np.concatenate(cam_pts)
+    T = cam.T_camera_support @ T_support_object
+    R, p = T[:, :3, :3], T[:, :3, 3]
+    # the normal faces the camera: n_c . (-x_c) > 0 <=> n . x + n . (R^T p) < 0 in the object frame
+    facing = np.flatnonzero(np.einsum("bji,bj->bi", R, p) @ model.normals.T + model.normal_offsets < 0)
+    x = (R @ model.points.T).transpose(0, 2, 1).reshape(b * m, 3)[facing] + p[facing // m]
     front = x[:, 2] > 1e-3
-    idx, x = np.concatenate(kept)[front], x[front]
+    idx, x = facing[front], x[front]
     if len(idx) == 0:
         return vis.reshape(b, m), frac
     k = np.asarray(cam.K, dtype=np.float64)
