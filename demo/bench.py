@@ -337,24 +337,21 @@ def bench(
 def format_summary(s: dict[str, Any]) -> str:
     """The bench's headline figures, a few lines."""
     fails = ", ".join(f"{k} {v}" for k, v in s["failures"].items() if v) or "none"
-    return "\n".join(
-        [
-            f"demo bench: {s['episodes']} episodes (seed {s['seed']}, bin {s['bin_side']}, planner {s['planner']})",
-            f"  {s['placed_reachable']} of {s['reachable']} reachable clamps in the bin "
-            f"({100 * s['success_rate']:.1f} %);"
-            f" {s['cleared_episodes']} of {s['episodes']} tables cleared;"
-            f" {s['clamps'] - s['reachable']} of {s['clamps']} clamps out of reach",
-            f"  failures: {fails}",
-            f"  {s['wall_seconds_per_clamp']:.2f} s wall per clamp in its episode "
-            f"({s['calibration_seconds_per_clamp']:.2f} s of it the episode's calibration), "
-            f"{s['sim_seconds_per_clamp']:.1f} s simulated",
-            *(
-                [
-                    f"  this run: {run['episodes']} episodes on {run['workers']} workers in {run['wall_seconds']:.0f} s, "
-                    f"{run['wall_seconds_per_clamp']:.2f} s of the bench's time per clamp"
-                ]
-                if (run := s.get("last_run")) and run["episodes"]
-                else []
-            ),
-        ]
-    )
+    lines = [
+        f"demo bench: {s['episodes']} episodes (seed {s['seed']}, bin {s['bin_side']}, planner {s['planner']})",
+        f"  {s['placed_reachable']} of {s['reachable']} reachable clamps in the bin "
+        f"({100 * s['success_rate']:.1f} %);"
+        f" {s['cleared_episodes']} of {s['episodes']} tables cleared;"
+        f" {s['clamps'] - s['reachable']} of {s['clamps']} clamps out of reach",
+        f"  failures: {fails}",
+        f"  {s['wall_seconds_per_clamp']:.2f} s wall per clamp in its episode "
+        f"({s['calibration_seconds_per_clamp']:.2f} s of it the episode's calibration), "
+        f"{s['sim_seconds_per_clamp']:.1f} s simulated",
+    ]
+    run = s.get("last_run")
+    if run and run["episodes"]:
+        lines.append(
+            f"  this run: {run['episodes']} episodes on {run['workers']} workers in {run['wall_seconds']:.0f} s, "
+            f"{run['wall_seconds_per_clamp']:.2f} s of the bench's time per clamp"
+        )
+    return "\n".join(lines)

@@ -62,6 +62,10 @@ DROP_TILTS_DEG = (0.0, 20.0, 35.0)
 """Tilts of the hand towards the robot tried for a drop pose out of reach with the hand vertical (deg)."""
 GRASP_TILTS_DEG = (15.0, 30.0, 45.0)
 """Tilts of the hand about its closing axis tried after the top-down grasps (deg)."""
+GRASP_LEANS_DEG = (15.0, 25.0)
+"""Leans of the hand towards the robot base, tried last: a clamp 0.82-0.85 m out beside the bin is reached
+only by a hand tilted 30-45 deg about its closing axis, which meets the bin's wall, or by one leaning in
+(deg)."""
 FINGER_SPARE = 0.009
 """Each open finger passes the clamp with this much to spare (m): pose error and the descent's tremor."""
 
@@ -122,6 +126,36 @@ def tilted(grasp: FloatArray, degrees: float) -> FloatArray:
 
 FINGER_THICKNESS = 0.0265
 """Thickness of a Panda finger along the closing axis (m), from its collision mesh."""
+
+
+def fingertip_corners(T: FloatArray, opening: float) -> FloatArray:
+    """The lower corners (8, 3) of both fingers in the base frame, the hand at ``T`` open by ``opening`` (m)."""
+    c = [
+        [sx * PAD_HALF_WIDTH, sy * (opening + t), FINGERTIP_REACH]
+        for sx in (-1.0, 1.0)
+        for sy in (-1.0, 1.0)
+        for t in (0.0, FINGER_THICKNESS)
+    ]
+    return np.asarray(c) @ T[:3, :3].T + T[:3, 3]
+
+
+def leaned(grasp: Grasp, degrees: float) -> Grasp:
+    """The grasp with the hand's top leaning towards the robot base by ``degrees``, about the horizontal axis
+    across the line from the base to the grasp, raised so that the lowest fingertip corner stays where the
+    lowest one was.
+
+    Unlike :func:`tilted`, the lean need not be about the closing axis: one finger then ends higher than the
+    other (by the opening times the sine of the lean's share about the other axis).
+    """
+    radial = np.array([*grasp.T[:2, 3], 0.0]) / max(float(np.linalg.norm(grasp.T[:2, 3])), 1e-9)
+    axis = np.cross([0.0, 0.0, 1.0], radial)
+    T = grasp.T.copy()
+    # about z x r by -lean, the hand's z axis (pointing down) turns away from the base: its top leans towards it
+    T[:3, :3] = rotation_about_axis(axis, -np.radians(degrees)) @ grasp.T[:3, :3]
+    T[2, 3] += fingertip_corners(grasp.T, grasp.opening)[:, 2].min() - fingertip_corners(T, grasp.opening)[:, 2].min()
+    return replace(grasp, T=T, name=f"{grasp.name} lean {degrees:.0f}")
+
+
 RAIL_CLEARANCE = 0.002
 """A finger over a rail stays this far above its top (m): the rails are where the workcell says, while the
 4 mm above the clamp's own support (GraspConfig.fingertip_clearance) also covers the pose estimate's error."""
@@ -159,7 +193,8 @@ def clear_of_supports(grasp: Grasp, T_base_object: FloatArray) -> Grasp | None:
 def grasp_candidates(T_base_object: FloatArray, support_z: float) -> list[Grasp]:
     """The grasps of a clamp in the order they are tried: top-down across it, then along it, each with the
     half turn of the hand nearest the home yaw first; then the same tilted by :data:`GRASP_TILTS_DEG` about
-    the closing axis (the hand leans away from a bin wall or a neighbour, or towards a robot far away)."""
+    the closing axis (the hand leans away from a bin wall or a neighbour, or towards a robot far away);
+    last, leaning towards the base by :data:`GRASP_LEANS_DEG` (:func:`leaned`)."""
     upright = []
     for lengthwise in (False, True):
         for k in (0, 1):
@@ -172,6 +207,7 @@ def grasp_candidates(T_base_object: FloatArray, support_z: float) -> list[Grasp]
     for tilt in GRASP_TILTS_DEG:
         for sign in (1.0, -1.0):
             out += [Grasp(tilted(g.T, sign * tilt), g.opening, f"{g.name} tilt {sign * tilt:+.0f}") for g in upright]
+    out += [leaned(g, lean) for lean in GRASP_LEANS_DEG for g in upright]
     return [c for g in out if (c := clear_of_supports(g, T_base_object)) is not None]
 
 
@@ -277,9 +313,8 @@ class Planner:
         up = lifted(T_start, max(0.0, SAFE_HEIGHT - T_start[2, 3]))
         above = lifted(T_goal, descend)
         rise = self.motion(name, *straight_line(T_start, up, 20), q_start, 0.8, opening, carried)
-        q_above, ok = solve_far(self.ik, above, rise.joints[-1])
-        if not ok:
-            raise Unreachable(f"{name}: no IK solution above the goal (TCP at {np.round(above[:3, 3], 3).tolist()} m)")
+        down = self.descent(name, above, T_goal, rise.joints[-1], opening, carried)
+        q_above = down.joints[0]
         joints = np.linspace(rise.joints[-1], q_above, 60)
         tcp = [robot.tcp_pose(q) for q in joints]
         positions = np.array([T[:3, 3] for T in tcp])
@@ -289,8 +324,32 @@ class Planner:
             raise Unreachable(f"{name}: {hit}")
         quats = np.array([quaternion_from_matrix(T[:3, :3]) for T in tcp])
         middle = Motion(name, positions, quats, joints, segment_times(joints, positions, 2.0))
-        down = self.motion(name, *straight_line(above, T_goal, 25), q_above, 1.0, opening, carried)
         return join(name, [rise, middle, down])
+
+    def descent(self, name: str, above: FloatArray, T_goal: FloatArray, q_from: FloatArray, opening: float,
+                carried: Box | None = None) -> Motion:  # fmt: skip
+        """The straight descent from ``above`` onto ``T_goal``, tracked from the top (IK of ``above`` from
+        ``q_from`` or the seeds, each sample from the one before), or else from the bottom up (IK of the goal
+        first, each sample above from the one below, then run downwards): near the edge of the reach the
+        goal's own solution may lie on the one branch that reaches the top; :class:`Unreachable` (the top's
+        reason) when neither works."""
+        positions, quaternions = straight_line(above, T_goal, 25)
+        q_above, ok = solve_far(self.ik, above, q_from)
+        top = Unreachable(f"{name}: no IK solution above the goal (TCP at {np.round(above[:3, 3], 3).tolist()} m)")
+        if ok:
+            try:
+                return self.motion(name, positions, quaternions, q_above, 1.0, opening, carried)
+            except Unreachable as exc:
+                top = exc
+        q_goal, ok = solve_far(self.ik, T_goal, q_from)
+        if not ok:
+            raise top
+        try:
+            rising = self.motion(name, positions[::-1], quaternions[::-1], q_goal, 1.0, opening, carried)
+        except Unreachable:
+            raise top from None
+        joints = rising.joints[::-1].copy()
+        return Motion(name, positions, quaternions, joints, segment_times(joints, positions, 1.0))
 
     # ------------------------------------------------------------------ pick
     def pick_motions(

@@ -23,7 +23,8 @@ def test_grasp_candidates_come_across_then_along_then_tilted() -> None:
     grasps = planning.grasp_candidates(T, RAIL_TOP)
     names = [g.name for g in grasps]
     assert names[:4] == ["across", "across/turned", "along", "along/turned"]
-    assert len(grasps) == 4 * (1 + 2 * len(planning.GRASP_TILTS_DEG))
+    assert len(grasps) == 4 * (1 + 2 * len(planning.GRASP_TILTS_DEG) + len(planning.GRASP_LEANS_DEG))
+    assert [g.name for g in grasps[-4:]] == [f"{n} lean {planning.GRASP_LEANS_DEG[-1]:.0f}" for n in names[:4]]
     for g in grasps:
         tilt = np.degrees(np.arccos(-g.T[2, 2]))  # the hand points down, tilted at most the largest tilt
         assert tilt <= max(planning.GRASP_TILTS_DEG) + 1e-6
@@ -32,6 +33,20 @@ def test_grasp_candidates_come_across_then_along_then_tilted() -> None:
     # across the 20 mm width, the fingers open 10 mm plus the spare; along the 40 mm length, 20 mm plus it
     assert grasps[0].opening == pytest.approx(0.010 + planning.FINGER_SPARE, abs=5e-4)
     assert grasps[2].opening == pytest.approx(0.020 + planning.FINGER_SPARE, abs=5e-4)
+
+
+def test_a_leaned_grasp_turns_the_hand_towards_the_base_and_keeps_the_lowest_fingertip() -> None:
+    T = transform_from(rotation_about_z(2.776), [0.676, -0.482, wc.TABLE_TOP_Z + 0.017])
+    for g in planning.grasp_candidates(T, wc.TABLE_TOP_Z)[:4]:
+        lean = planning.leaned(g, 15.0)
+        radial = np.array([*g.T[:2, 3], 0.0]) / np.linalg.norm(g.T[:2, 3])
+        # the hand's z axis (down) turns 15 deg away from the base, in the vertical plane through it
+        assert np.degrees(np.arccos(lean.T[:3, 2] @ g.T[:3, 2])) == pytest.approx(15.0, abs=1e-9)
+        assert lean.T[:3, 2] @ radial == pytest.approx(np.sin(np.radians(15.0)), abs=1e-12)
+        low = planning.fingertip_corners(g.T, g.opening)[:, 2].min()
+        assert planning.fingertip_corners(lean.T, g.opening)[:, 2].min() == pytest.approx(low, abs=1e-12)
+        np.testing.assert_allclose(lean.T[:2, 3], g.T[:2, 3], atol=1e-15)
+        assert lean.name == f"{g.name} lean 15" and lean.opening == g.opening
 
 
 def test_a_finger_over_a_rail_raises_the_grasp_of_a_clamp_beside_it() -> None:
@@ -98,3 +113,22 @@ def test_a_cycle_for_either_bin_side_passes_ik_and_clearance(skills: Skills, sid
     with pytest.raises(Unreachable):
         planner.cycle(T, RAIL_TOP, home, robot.HOME_QPOS, wall)
     assert planner.failures and all("touches" in f or "IK" in f for f in planner.failures)
+
+
+@pytest.mark.slow
+def test_a_far_clamp_beside_the_bin_is_reached_by_a_hand_leaning_towards_the_base(skills: Skills) -> None:
+    # seed 2037, episode 43: a clamp on its side 0.83 m out, 2 cm beyond the corner of the bin; every
+    # top-down or tilted grasp is out of reach or meets the bin's wall
+    rest = next(r for r in clamp_model().resting if r.name == "table1_down+z")
+    T = transform_from(rotation_about_z(2.776) @ rest.R, [0.676, -0.482, wc.TABLE_TOP_Z + rest.z])
+    T_bin = transform_from(rotation_about_z(-0.1305), [0.5254, -0.6207, wc.TABLE_TOP_Z])
+    planner = planning.Planner(robot.ik_solver(), skills.as_dict(), "via", T_bin)
+    scene = Scene(workcell_boxes(T_bin), np.zeros((0, 3)))
+    cycle = planner.cycle(T, wc.TABLE_TOP_Z, robot.tcp_pose(robot.HOME_QPOS), robot.HOME_QPOS, scene)
+    assert "lean" in cycle.grasp.name
+    assert not any("lean" in f.split(":")[0] for f in planner.failures[:4])  # the upright ones failed first
+    np.testing.assert_allclose(robot.tcp_pose(cycle.pick.joints[-1])[:3, 3], cycle.grasp.T[:3, 3], atol=2e-3)
+    # the descent is straight down onto the grasp
+    down = cycle.pick.positions[-20:]
+    np.testing.assert_allclose(down[:, :2], np.repeat(cycle.grasp.T[None, :2, 3], 20, axis=0), atol=1e-6)
+    assert np.all(np.diff(down[:, 2]) < 0)
