@@ -27,7 +27,7 @@ transforms
     frames from an exact axis and a hinted one (Gram-Schmidt), the smallest
     rotation between two directions, the nearest rotation (SVD), roll-pitch-yaw
     (URDF: extrinsic x, y, z, ``R = Rz Ry Rx``); rotation and translation errors
-    (degrees, millimetres).
+    (degrees, millimetres); per-axis standard deviations carried into a rotated frame.
 camera
     pinhole intrinsics, projection, back-projection, depth images to points,
     look-at camera poses, OpenGL <-> OpenCV camera frame conversion,

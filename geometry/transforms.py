@@ -169,6 +169,20 @@ def transform_errors(T_a: ArrayLike, T_b: ArrayLike) -> tuple[FloatArray, FloatA
     return rotation, 1000.0 * np.linalg.norm(a[:, :3, 3] - b[:, :3, 3], axis=1)
 
 
+def rotated_std(R_a_b: ArrayLike, std_b: ArrayLike) -> FloatArray:
+    """Per-axis standard deviations (3,) in frame a of a vector with independent axes in frame b.
+
+    ``sigma_a_i = sqrt(sum_j R_ij^2 sigma_b_j^2)``; an infinite ``sigma_b_j`` makes every axis it
+    reaches infinite (and only those: a zero ``R_ij`` does not carry it, where ``0 * inf`` would be NaN).
+    """
+    R2 = np.asarray(R_a_b, dtype=np.float64) ** 2
+    var_b = np.asarray(std_b, dtype=np.float64) ** 2
+    finite = np.isfinite(var_b)
+    var_a = R2[:, finite] @ var_b[finite]
+    reached = (R2[:, ~finite] > 0).any(axis=1)
+    return np.where(reached, np.inf, np.sqrt(var_a))
+
+
 AXES = "xyz"
 """Axis names of :func:`frame_from_axes`: column 0, 1, 2 of a rotation matrix."""
 

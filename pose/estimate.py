@@ -19,7 +19,7 @@ from numpy.typing import ArrayLike
 
 from common.types import FloatArray
 from geometry.camera import check_intrinsics, depth_to_points
-from geometry.transforms import check_transform, invert_transform, transform_points
+from geometry.transforms import check_transform, invert_transform, rotated_std, transform_points
 from pose.baseline import estimate_center
 from pose.config import RobustConfig
 from pose.errors import PoseError
@@ -93,7 +93,7 @@ def _unlevel(pose: ObjectPose, T_base_level: FloatArray) -> ObjectPose:
     # the support surface's height under the clamp
     under = np.array([*pose.T_base_object[:2, 3], pose.info.get("support_z", 0.0), 1.0])
     info = {**pose.info, "support_z": float((T_base_level @ under)[2])}
-    std = np.sqrt((R**2) @ pose.position_std**2)
+    std = rotated_std(R, pose.position_std)
     return replace(pose, T_base_object=T_base_level @ pose.T_base_object, position_std=std, info=info)
 
 

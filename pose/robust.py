@@ -45,7 +45,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from common.types import BoolArray, FloatArray
-from geometry.transforms import invert_transform, transform_points
+from geometry.transforms import invert_transform, rotated_std, transform_points
 from pose.clamp_model import ClampModel, RestingPose, clamp_model, principal_angle
 from pose.config import FitConfig, RobustConfig
 from pose.icp import Camera, Fit, evaluate_fit, icp_many, nearest_visible, pose_matrix, visible_samples_batch
@@ -308,7 +308,7 @@ def estimate_robust(
     second = ranked[1][0] if len(ranked) > 1 else float("inf")
 
     std_s, yaw_std, rms = uncertainty(fit, fcfg.covariance_scale)
-    std_base = np.sqrt((T_base_support[:3, :3] ** 2) @ std_s**2)
+    std_base = rotated_std(T_base_support[:3, :3], std_s)
     return ObjectPose(
         T_base_object=T_base_support @ fit.matrix(),
         category_id=det.category_id,

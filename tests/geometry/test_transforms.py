@@ -208,3 +208,15 @@ def test_rpy_round_trip() -> None:
     np.testing.assert_allclose(T.matrix_from_rpy(back), locked, atol=1e-12)
     with pytest.raises(ValueError, match=r"\(\.\.\., 3\) \(roll, pitch, yaw\), got \(2,\)"):
         T.matrix_from_rpy([0.0, 1.0])
+
+
+def test_rotated_std() -> None:
+    # a quarter turn about z swaps x and y; the variances add through a general rotation
+    np.testing.assert_allclose(T.rotated_std(T.rotation_about_z(np.pi / 2), [1.0, 2.0, 3.0]), [2.0, 1.0, 3.0])
+    R = T.rotation_about_axis([1.0, 0.0, 0.0], np.pi / 4)
+    np.testing.assert_allclose(T.rotated_std(R, [0.0, 2.0, 2.0]), [0.0, 2.0, 2.0], atol=1e-15)
+    np.testing.assert_allclose(T.rotated_std(R, [0.0, 2.0, 0.0]), [0.0, np.sqrt(2.0), np.sqrt(2.0)])
+    # an infinite std reaches only the axes it is rotated into, and nothing is NaN
+    with np.errstate(all="raise"):
+        np.testing.assert_array_equal(T.rotated_std(np.eye(3), [1.0, np.inf, 3.0]), [1.0, np.inf, 3.0])
+        np.testing.assert_array_equal(T.rotated_std(R, [1.0, np.inf, 3.0]), [1.0, np.inf, np.inf])
