@@ -209,9 +209,7 @@ def match_many(
     k = np.empty(local.shape[:2], dtype=np.intp)
     dist = np.empty(local.shape[:2])
     for a, vis in enumerate(visible):
-        tree, sel = model.subset_tree(vis)
-        dist[a], j = tree.query(local[a])
-        k[a] = sel[j]
+        dist[a], k[a] = nearest_visible(model, local[a], vis)
     Rt = np.swapaxes(R, 1, 2)
     return model.points[k] @ Rt + p, model.normals[k] @ Rt, dist
 
