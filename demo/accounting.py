@@ -197,6 +197,7 @@ def look_summary(poses: list[Any], kept: list[bool], skipped: list[Any], world: 
                 "inliers": pose.info.get("inliers"),
                 "extent_mm": pose.info.get("extent_mm"),
                 "fit_score": round(float(pose.info.get("fit_score", float("nan"))), 5),
+                "reused": bool(pose.info.get("reused", False)),
                 "kept": bool(keep),
                 "nearest": name,
                 "distance_mm": round(dist * 1000.0, 1),

@@ -50,6 +50,7 @@ import numpy as np
 from demo import accounting, collision, planning
 from demo.accounting import Watch
 from demo.motion import Unreachable, joint_path, segment_times, straight_line
+from demo.perception import Known
 from demo.records import Attempt, LookFrame
 from pose.records import ObjectPose
 from sim import robot
@@ -181,13 +182,14 @@ class Cleanup:
         self.kept_resting: list[str] = []  # ... and the resting pose it was fitted in, place by place
         self.fitted_places: list[np.ndarray] = []  # where the last look saw a detection that fits well, m
         self.doubted = False  # the last look refused a strong detection where an earlier one kept a clamp
+        self.known: Known | None = None  # what the last look kept, reused where its pixels did not change
 
     # ------------------------------------------------------------- looking
     def look(self, zoomed: bool = False) -> list[ObjectPose]:
         """Clamp estimates from one capture at home, refused when their points do not fit a clamp;
         ``zoomed``: detected in zoomed windows of the picture too (small, far clamps)."""
         capture = self.world.capture()
-        poses, skipped = self.perception.estimate_detailed(capture, self.look_cfg.confirm_score, zoomed)
+        poses, skipped = self.perception.estimate_detailed(capture, self.look_cfg.confirm_score, zoomed, self.known)
         cfg = self.look_cfg
         places = [p.T_base_object[:3, 3] for p in poses]
         ok = [plausible(p, cfg, near(q, self.kept_places), near(q, self.fitted_places)) for p, q in zip(poses, places)]
@@ -209,6 +211,7 @@ class Cleanup:
             not k and p.score >= cfg.min_score and near(q, self.kept_places) and self.on_table(q)
             for p, q, k in zip(poses, places, ok)
         )
+        self.known = Known(capture.rgb, tuple(kept))
         self.looks.append(accounting.look_summary(poses, ok, skipped, self.world))
         self.frames.append(
             LookFrame(
@@ -303,6 +306,8 @@ class Cleanup:
         """Plan and execute one pick and place of ``target``; the report's account of it."""
         world = self.world
         t_wall, t_sim = time.perf_counter(), world.time
+        if self.known is not None:
+            self.known = self.known.without(target)  # perceived again after the attempt, whatever happened
         p = target.T_base_object[:3, 3]
         tries = self.memory.tries(p)
         dz, flip = RETRIES[min(tries, len(RETRIES) - 1)]

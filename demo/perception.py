@@ -5,6 +5,11 @@ toolkit's own CLI (:mod:`calibration.pipeline`: capture-sim, intrinsics,
 handeye --refine-intrinsics), writing the files a user's run writes, and from
 then on sees the table only through that calibration: detections from the
 shipped detector, depth from the noisy sensor, clamp poses from :mod:`pose`.
+
+A look may hand in what the look before it kept (:class:`Known`): a detection
+whose box, with a margin around it, shows the same pixels as in that look's
+picture keeps its earlier estimate instead of being fitted again (nothing
+there moved; the fit costs 50-100 ms a box).
 """
 
 from __future__ import annotations
@@ -49,6 +54,15 @@ CALIBRATION_SUPERSAMPLE = 2
 """Chessboard views are rendered at this multiple of the camera's size and area-averaged (anti-aliased corners)."""
 CALIBRATION_BOARD = (9, 6, 0.03)
 """The chessboard on the gripper: inner corners (columns, rows) and square size (m), capture-sim's default."""
+REUSE_IOU = 0.7
+"""A detection whose box overlaps a known estimate's box this much (IoU) is the same object."""
+UNCHANGED_MARGIN_PX = 6
+"""Pixels around both boxes that must be unchanged as well before a known estimate is reused."""
+CHANGED_LEVEL = 12
+"""A pixel has changed when one of its colour channels differs by more than this (of 255)."""
+CHANGED_FRACTION = 0.002
+"""A region has changed when more than this fraction of its pixels have: a clamp moved by 2 mm changes
+the pixels along its outline, several percent of its box."""
 _CAPTURE_SCENES: dict[Any, Any] = {}
 
 
@@ -125,6 +139,44 @@ def calibrate(folder: Path, poses: int, seed: int, pictures: bool = True) -> Cal
     return Calibration(K, load_handeye(handeye), folder)
 
 
+@dataclass(frozen=True)
+class Known:
+    """The estimates a look kept and the colour picture (H, W, 3) uint8 it saw them in."""
+
+    rgb: np.ndarray
+    poses: tuple[Any, ...]  # pose.records.ObjectPose
+
+    def without(self, pose: Any) -> Known:
+        """The same, less ``pose`` (the target of an attempt: a missed clamp is perceived again)."""
+        return Known(self.rgb, tuple(p for p in self.poses if p is not pose))
+
+    def still_there(self, rgb: np.ndarray, det: Any) -> list[Any]:
+        """The known estimates of the object detection ``det`` (pose.records.Detection) boxes in ``rgb`` when
+        nothing there changed (:func:`unchanged`), with the new score; [] when it is new or something moved."""
+        from pose.evaluate import box_iou
+
+        if not self.poses:
+            return []
+        iou = box_iou(det.bbox_xyxy, np.stack([p.bbox_xyxy for p in self.poses]))[0]
+        same = [p for p, v in zip(self.poses, iou) if v >= REUSE_IOU]
+        if not same or not all(unchanged(self.rgb, rgb, np.stack([det.bbox_xyxy, p.bbox_xyxy])) for p in same):
+            return []
+        return [replace(p, score=det.score, info={**p.info, "reused": True}) for p in same]
+
+
+def unchanged(before: np.ndarray, after: np.ndarray, boxes: np.ndarray, margin: int = UNCHANGED_MARGIN_PX) -> bool:
+    """True when two colour pictures (H, W, 3) agree inside the boxes' (n, 4) xyxy pixel hull grown by
+    ``margin``: at most :data:`CHANGED_FRACTION` of its pixels differ by more than :data:`CHANGED_LEVEL`."""
+    h, w = before.shape[:2]
+    x0, y0 = (int(max(np.floor(boxes[:, k].min()) - margin, 0)) for k in (0, 1))
+    x1, y1 = (int(min(np.ceil(boxes[:, k].max()) + margin, n)) for k, n in ((2, w), (3, h)))
+    if x1 <= x0 or y1 <= y0:
+        return False
+    a = before[y0:y1, x0:x1].astype(np.int16)
+    b = after[y0:y1, x0:x1].astype(np.int16)
+    return bool(np.mean(np.abs(a - b).max(axis=2) > CHANGED_LEVEL) <= CHANGED_FRACTION)
+
+
 _DETECTORS: dict[str, Any] = {}
 
 
@@ -165,15 +217,30 @@ class Perception:
         return self.estimate_detailed(capture, min_score)[0]
 
     def estimate_detailed(
-        self, capture: Capture, min_score: float | None = None, zoomed: bool = False
+        self, capture: Capture, min_score: float | None = None, zoomed: bool = False, known: Known | None = None
     ) -> tuple[list[Any], list[Any]]:
         """:meth:`estimate`, and the detections that gave no pose (``pose.records.Skipped``, with the reason);
-        ``zoomed``: from the detections of zoomed windows too."""
-        from pose import estimate_detailed
-        from pose.masks import with_dark_mask
+        ``zoomed``: from the detections of zoomed windows too; ``known``: estimates an earlier look kept,
+        reused for the detections where nothing changed since (:meth:`Known.still_there`)."""
         from pose.records import as_detection
 
         dets = [as_detection(d, i) for i, d in enumerate(self.detections(capture, min_score, zoomed))]
+        reused = {i: found for i, d in enumerate(dets) if known and (found := known.still_there(capture.rgb, d))}
+        if not reused:
+            return self.fitted(dets, capture)
+        fresh = [i for i in range(len(dets)) if i not in reused]
+        poses, skipped = self.fitted([dets[i] for i in fresh], capture)
+        poses = [replace(p, detection_index=fresh[p.detection_index]) for p in poses]
+        poses += [replace(p, detection_index=i) for i, found in reused.items() for p in found]
+        skipped = [replace(s, detection_index=fresh[s.detection_index]) for s in skipped]
+        return sorted(poses, key=lambda p: p.detection_index), skipped
+
+    def fitted(self, dets: list[Any], capture: Capture) -> tuple[list[Any], list[Any]]:
+        """Poses of ``dets`` (pose.records.Detection) fitted to the capture's depth, refitted and split
+        where they fit badly (:meth:`estimate`), and the detections that gave none; indices into ``dets``."""
+        from pose import estimate_detailed
+        from pose.masks import with_dark_mask
+
         if not dets:
             return [], []
         poses, skipped = estimate_detailed(dets, capture.depth, self.calib.K, self.calib.T_base_camera)
