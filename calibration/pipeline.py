@@ -206,13 +206,17 @@ def _load_views(
     detector: DetectorConfig | None,
     pose_check: BoardPoseConfig,
     progress: bool,
+    found: Detections | None = None,
 ) -> _Views:
-    """Read images, robot poses and intrinsics, detect the board, and keep the views whose board pose is sound."""
+    """Read images, robot poses and intrinsics, detect the board (unless ``found`` holds the corners of these
+    very files), and keep the views whose board pose is sound."""
     files = list_images(images)
     names, T_bg_all = load_robot_poses(robot_poses)
     T_bg_all = pair_images_with_poses(files, names, T_bg_all)
     cam = load_camera(camera)
-    det = detect_all(files, board, detector, progress)
+    if found is not None and [f.name for f in found.files] != [f.name for f in files]:
+        raise CalibrationError(f"the corners given were found in other images than those of {images}")
+    det = found or detect_all(files, board, detector, progress)
     if cam["image_size"] is not None and tuple(cam["image_size"]) != det.image_size:
         w, h = cam["image_size"]
         raise CalibrationError(
@@ -344,8 +348,11 @@ def run_handeye_images(
     methods: tuple[str, ...] = ALL_METHODS,
     progress: bool = True,
     bundle: BundleConfig | None = None,
+    found: Detections | None = None,
 ) -> HandEyeRun:
     """Hand-eye calibration from images, robot poses and intrinsics (see the module docstring of handeye).
+
+    ``found``: the corners :func:`run_intrinsics` detected in the same images (they are not detected again).
 
     The closed-form answer is refined by :func:`calibration.bundle.bundle_adjust` over every corner: X and Y,
     and with ``refine.intrinsics`` the intrinsics and the distortion model too.  ``bundle`` defaults to the
@@ -354,7 +361,7 @@ def run_handeye_images(
     handeye, pose_check, refine = handeye or HandEyeConfig(), pose_check or BoardPoseConfig(), refine or RefineConfig()
     if bundle is None:
         bundle = BundleConfig(intrinsics=refine.intrinsics, loss=refine.loss, f_scale_px=refine.f_scale_px)
-    v = _load_views(images, robot_poses, camera, board, detector, pose_check, progress)
+    v = _load_views(images, robot_poses, camera, board, detector, pose_check, progress, found)
     s = _solve_views(v, board, handeye, methods, bundle)
     return HandEyeRun(
         report=_handeye_report(v, s, board, str(camera)),

@@ -114,7 +114,13 @@ def calibrate_folder(folder: Path, poses: int, seed: int, pictures: bool = True)
         write_intrinsics_viz(folder / "camera_viz", detections, board, intrinsics, overwrite=True)
     # the intrinsics refined with the hand-eye chain, the distortion model chosen by the corners
     run = run_handeye_images(
-        cap / "images", cap / "robot_poses.json", camera, board, progress=False, bundle=BundleConfig(intrinsics=True)
+        cap / "images",
+        cap / "robot_poses.json",
+        camera,
+        board,
+        progress=False,
+        bundle=BundleConfig(intrinsics=True),
+        found=detections,
     )
     write_json(folder / "handeye.json", run.report, overwrite=True)
     if pictures:

@@ -2,13 +2,18 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
+
+import pytest
 
 from calibration.board import Chessboard
 from calibration.bundle import BundleConfig
 from calibration.cli import main
+from calibration.errors import CalibrationError
 from calibration.io import write_json
 from calibration.pipeline import (
+    Detections,
     intrinsics_report,
     run_handeye_images,
     run_intrinsics,
@@ -32,8 +37,11 @@ def test_the_library_writes_byte_for_byte_what_the_cli_writes(sim_capture: SimCa
     intrinsics, detections = run_intrinsics(images, board, progress=False)
     write_json(lib / "camera.json", intrinsics_report(intrinsics, board))
     write_intrinsics_viz(lib / "camera_viz", detections, board, intrinsics, overwrite=False)
-    # the CLI's camera.json: its path is recorded in handeye.json as the camera's source
-    run = run_handeye_images(images, poses, camera, board, progress=False, bundle=BundleConfig(intrinsics=True))
+    # the CLI's camera.json: its path is recorded in handeye.json as the camera's source; the corners
+    # found by the intrinsics are not detected again (as in the demo), and nothing changes
+    run = run_handeye_images(
+        images, poses, camera, board, progress=False, bundle=BundleConfig(intrinsics=True), found=detections
+    )
     write_json(lib / "handeye.json", run.report)
     assert write_handeye_viz(lib / "handeye_viz", run, overwrite=False) == N_POSES
 
@@ -43,3 +51,13 @@ def test_the_library_writes_byte_for_byte_what_the_cli_writes(sim_capture: SimCa
     pictures = sorted(p.name for p in (lib / "handeye_viz").iterdir())
     assert pictures == [f"{i:03d}_reprojection.png" for i in range(N_POSES)] + ["handeye.rrd"]
     assert run.K is not None and run.K.shape == (3, 3) and run.T_base_gripper.shape == (N_POSES, 4, 4)
+
+
+def test_corners_found_in_other_images_are_refused(sim_capture: SimCapture, tmp_path: Path) -> None:
+    images, poses = sim_capture.out / "images", sim_capture.out / "robot_poses.json"
+    board = Chessboard(9, 6, 0.03)
+    intrinsics, detections = run_intrinsics(images, board, progress=False)
+    write_json(tmp_path / "camera.json", intrinsics_report(intrinsics, board))
+    fewer: Detections = replace(detections, files=detections.files[1:])
+    with pytest.raises(CalibrationError, match="other images"):
+        run_handeye_images(images, poses, tmp_path / "camera.json", board, progress=False, found=fewer)
