@@ -49,12 +49,14 @@ import numpy as np
 
 from demo import accounting, collision, planning
 from demo.accounting import Watch
-from demo.motion import Unreachable, joint_path, segment_times, straight_line
+from demo.blind_spot import blind_spot, objects_in, view_pose
+from demo.motion import Unreachable, joint_path, segment_times, solve_far, straight_line
 from demo.perception import Known
 from demo.records import Attempt, LookFrame
 from pose.records import ObjectPose
 from sim import robot
 from sim.workcell import BIN_WALL
+from sim.workcell import tcp_from_wrist_camera as wrist_camera
 from sim.world import World
 
 SAME_CLAMP_M = 0.02
@@ -183,6 +185,7 @@ class Cleanup:
         self.fitted_places: list[np.ndarray] = []  # where the last look saw a detection that fits well, m
         self.doubted = False  # the last look refused a strong detection where an earlier one kept a clamp
         self.known: Known | None = None  # what the last look kept, reused where its pixels did not change
+        self.blind_clear = False  # the look into the blind spot behind the bin found nothing (or there is none)
 
     # ------------------------------------------------------------- looking
     def look(self, zoomed: bool = False) -> list[ObjectPose]:
@@ -245,6 +248,42 @@ class Cleanup:
     def confirmed(self, refit: ObjectPose | None) -> ObjectPose | None:
         """A refit estimate at a place where a clamp was kept, when it fits plausibly there; else None."""
         return refit if refit is not None and plausible(refit, self.look_cfg, kept_here=True) else None
+
+    def look_behind_bin(self) -> list[ObjectPose]:
+        """Clamp estimates from the camera on the hand, held over the workstation camera's blind spot behind
+        the bin (:mod:`demo.blind_spot`), the hand home again after; [] when there is no blind spot within
+        reach or nothing there fits a clamp as tightly as a weak detection must."""
+        world = self.world
+        region = blind_spot(self.T_bin, self.perception.calib.T_base_camera)
+        if region is None:
+            return []
+        q, ok = solve_far(world.solve_ik, view_pose(region), world.qpos())
+        path = np.linspace(world.qpos(), q, 60)
+        if not ok or collision.first_collision(collision.Scene(self.workcell, np.zeros((0, 3))), path):
+            return []
+        world.follow(path, segment_times(path, np.zeros((60, 3)), 2.0))
+        world.settle(0.3)
+        capture = world.capture_wrist()
+        T_base_camera = world.tcp_pose() @ wrist_camera()  # the arm's own kinematics and the camera's mount
+        self.go_home()
+        seen = self.perception.through(capture.K, T_base_camera)
+        dets = objects_in(region, capture.depth, capture.K, T_base_camera, self.T_bin)
+        poses = [p for p in seen.refit(dets, capture) if p is not None]
+        ok_ = [plausible(p, self.look_cfg) and self.on_table(p.T_base_object[:3, 3]) for p in poses]
+        self.known = None  # the next look is the workstation camera's again: nothing to compare with
+        self.looks.append({**accounting.look_summary(poses, ok_, [], world), "camera": "wrist"})
+        self.frames.append(
+            LookFrame(
+                rgb=capture.rgb,
+                depth=capture.depth,
+                K=capture.K,
+                T_base_camera=T_base_camera,
+                poses=[p for p, k in zip(poses, ok_) if k],
+                refused=[p for p, k in zip(poses, ok_) if not k],
+                truth={n: world.pose_of(n) for n in world.on_table()},
+            )
+        )
+        return [p for p, k in zip(poses, ok_) if k]
 
     def on_table(self, p: np.ndarray) -> bool:
         """True when an estimated position (3,) is a clamp still to clear: not in the bin, not given up."""
@@ -369,6 +408,9 @@ class Cleanup:
                 poses = self.look()  # detections that may be clamps: a second look takes them or not
             if not poses:
                 poses = self.look(zoomed=True)  # before the table is called clear: the small, far clamps
+            if not poses and not self.blind_clear:
+                poses = self.look_behind_bin()  # ... and what the bin hides from the camera
+                self.blind_clear = not poses
             if not poses:
                 break
             attempts.append(self.attempt(self.choose(poses)))

@@ -15,6 +15,7 @@ there moved; the fit costs 50-100 ms a box).
 from __future__ import annotations
 
 import json
+from copy import copy
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -202,6 +203,13 @@ class Perception:
         self.calib = calib
         self.detector = detector(weights)
         self.min_score = min_score
+
+    def through(self, K: np.ndarray, T_base_camera: np.ndarray) -> Perception:
+        """The same detector and pose estimator behind another camera: intrinsics ``K`` (3, 3) and pose
+        ``T_base_camera`` (4, 4) (the camera on the hand, where it took its picture)."""
+        other = copy(self)
+        other.calib = Calibration(K, T_base_camera, self.calib.folder)
+        return other
 
     def detections(self, capture: Capture, min_score: float | None = None, zoomed: bool = False) -> list[Any]:
         """Detector output ``(bbox_xyxy, score, category_id)`` at or above ``min_score`` (default: the configured);

@@ -130,6 +130,20 @@ WORKSTATION_CAMERA_TARGET = (0.50, 0.0, TABLE_TOP_Z)
 """Point the workstation camera looks at (m): atan(0.59 / 1.02) = 30 deg down."""
 
 
+WRIST_CAMERA = CameraModel(640, 480, 70.0, 0.05, 2.0)
+"""The depth camera on the hand: a wide field of view for looks from 30-40 cm above the table."""
+WRIST_CAMERA_OFFSET = (0.06, 0.0, -0.10)
+"""Where the wrist camera sits in the TCP frame (m): beside the fingers, 10 cm up the hand; it looks along
+the TCP's z axis with its x and y along the TCP's (OpenCV frame)."""
+
+
+def tcp_from_wrist_camera() -> np.ndarray:
+    """T_tcp_camera (4, 4) of the wrist camera (:data:`WRIST_CAMERA_OFFSET`, no rotation)."""
+    T = np.eye(4)
+    T[:3, 3] = WRIST_CAMERA_OFFSET
+    return T
+
+
 def workstation_camera_pose() -> np.ndarray:
     """T_world_camera (4, 4) of the fixed workstation camera, OpenCV camera frame."""
     return look_at(WORKSTATION_CAMERA_EYE, WORKSTATION_CAMERA_TARGET)

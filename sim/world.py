@@ -23,7 +23,15 @@ from sim import assets, robot
 from sim import workcell as wc
 from sim.depth_noise import apply_depth_noise
 from sim.records import ObjectSpec, SceneSpec
-from sim.render_sapien import MaterialCache, add_camera, add_lighting, read_depth, read_rgb, render_body
+from sim.render_sapien import (
+    MaterialCache,
+    add_camera,
+    add_lighting,
+    read_depth,
+    read_rgb,
+    render_body,
+    set_camera_view,
+)
 from sim.vulkan import configure_vulkan
 
 TIMESTEP = 1.0 / 240.0
@@ -76,6 +84,7 @@ class World:
         self.joints = self.robot.get_active_joints()
         self.ik_model = self.robot.create_pinocchio_model()
         self.camera = add_camera(self.scene, "workstation", camera, wc.workstation_camera_pose())
+        self.wrist = add_camera(self.scene, "wrist", wc.WRIST_CAMERA, self.wrist_camera_pose())
         self.time = 0.0
         self._steps = 0
         self.trace: list[tuple[float, np.ndarray]] = []  # (sim time s, TCP position (3,) m) at TRACE_HZ
@@ -111,6 +120,19 @@ class World:
         self.camera.take_picture()
         depth = apply_depth_noise(read_depth(self.camera), self.depth_noise, self.rng)
         return Capture(read_rgb(self.camera), depth, self.model.K(), wc.workstation_camera_pose())
+
+    def wrist_camera_pose(self) -> np.ndarray:
+        """True T_world_camera (4, 4) of the camera on the hand, OpenCV frame."""
+        return self.tcp_pose() @ wc.tcp_from_wrist_camera()
+
+    def capture_wrist(self) -> Capture:
+        """A picture from the camera on the hand (it moves with the TCP), depth with the sensor-noise model."""
+        model, T = wc.WRIST_CAMERA, self.wrist_camera_pose()
+        set_camera_view(self.wrist, model.K(), T, model.near, model.far)
+        self.scene.update_render()
+        self.wrist.take_picture()
+        depth = apply_depth_noise(read_depth(self.wrist), self.depth_noise, self.rng)
+        return Capture(read_rgb(self.wrist), depth, model.K(), T)
 
     def visibility(self) -> dict[str, float]:
         """Each clamp's visible fraction in the workstation camera now (visible / unoccluded pixels), from the
