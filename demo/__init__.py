@@ -19,6 +19,7 @@ report      the printed table, the before/after PNG and the rerun recording
 planning    grasp and drop candidates, IK and clearance along the whole path
 collision   boxes of the workcell and of what the camera sees
 cleanup     the perceive-plan-act loop, retries and memory
+blind_spot  the table a bin hides from the workstation camera; the look into it from the hand
 accounting  one outcome per attempt, one reason per clamp left on the table
 bench       many episodes on a pool or Ray, resumable
 

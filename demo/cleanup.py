@@ -26,6 +26,12 @@ One attempt (:meth:`Cleanup.attempt`):
 Before the table is called clear, one more look detects in zoomed windows of
 the picture as well (:meth:`detector.Detector.detect_zoomed`): it finds small,
 far clamps the whole picture misses.
+Then, where a bin stands between the workstation camera and the table, the
+hand holds its own depth camera over the band the bin hides
+(:meth:`Cleanup.look_behind_bin`, :mod:`demo.blind_spot`); what fits a clamp
+there is picked, and the hand looks again until it finds nothing.  Its pose
+comes from the arm's kinematics and the camera's mount on the hand (not
+calibrated: :data:`sim.workcell.WRIST_CAMERA_OFFSET`).
 
 A grasp that closes on nothing also marks its estimate's resting pose as
 missed at that place: a later estimate there in a missed pose is fitted again

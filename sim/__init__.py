@@ -13,8 +13,8 @@ Frames and units
 
 Modules
 -------
-- ``workcell``: dimensions of the table, rails, bin, object zones and the
-  workstation camera (:class:`workcell.CameraModel`);
+- ``workcell``: dimensions of the table, rails, bin, object zones, the
+  workstation camera (:class:`workcell.CameraModel`) and the camera on the hand;
 - ``robot``: the Franka Panda (URDF, forward kinematics, IK, gripper, home);
 - ``assets``: meshes (clamp, rails, bin, distractors) and textures;
 - ``records``: the scene records (:class:`records.SceneSpec`,
@@ -26,7 +26,8 @@ Modules
 - ``depth_noise``: the depth sensor's noise model;
 - ``masks``: an object's silhouette in a view without occlusion (:func:`masks.amodal_mask`);
 - ``world``: the live world of the demo and the recorder: PhysX with the
-  Panda's joint drives and fingers, the workstation camera, clamps that move.
+  Panda's joint drives and fingers, the workstation camera and the one on the hand,
+  clamps that move.
 
 Owns: facts about the world and how to simulate it.  Must not: write datasets
 (``datagen``), train or detect (``detector``), estimate poses (``pose``), plan or
