@@ -95,6 +95,8 @@ class LookConfig:
     track_residual: float = 0.003  # a strong detection where an earlier look kept a clamp: the looser residual, m
     track_inliers: float = 0.6  # ... and the looser fraction of points on the surface
     track_fit_score: float = 0.014  # ... and the looser fit score (a far clamp's wanders about 0.011 with the noise)
+    near_residual: float = 0.0015  # seen from the hand (35 cm away): a clamp's points fit to 1.0-1.3 mm, m ...
+    near_inliers: float = 0.92  # ... 96-100 % of them on the surface, a distractor's 87 % at best
 
 
 def fit_summary(pose: ObjectPose) -> dict[str, float]:
@@ -258,7 +260,8 @@ class Cleanup:
     def look_behind_bin(self) -> list[ObjectPose]:
         """Clamp estimates from the camera on the hand, held over the workstation camera's blind spot behind
         the bin (:mod:`demo.blind_spot`), the hand home again after; [] when there is no blind spot within
-        reach or nothing there fits a clamp as tightly as a weak detection must."""
+        reach or nothing there fits a clamp as tightly as a weak detection must, and as tightly as a clamp
+        seen from close by does (``near_residual``, ``near_inliers``)."""
         world = self.world
         region = blind_spot(self.T_bin, self.perception.calib.T_base_camera)
         if region is None:
@@ -275,7 +278,9 @@ class Cleanup:
         seen = self.perception.through(capture.K, T_base_camera)
         dets = objects_in(region, capture.depth, capture.K, T_base_camera, self.T_bin)
         poses = [p for p in seen.refit(dets, capture) if p is not None]
-        ok_ = [plausible(p, self.look_cfg) and self.on_table(p.T_base_object[:3, 3]) for p in poses]
+        cfg = self.look_cfg
+        near = [p.residual <= cfg.near_residual and p.info["inliers"] >= cfg.near_inliers for p in poses]
+        ok_ = [n and plausible(p, cfg) and self.on_table(p.T_base_object[:3, 3]) for p, n in zip(poses, near)]
         self.known = None  # the next look is the workstation camera's again: nothing to compare with
         self.looks.append({**accounting.look_summary(poses, ok_, [], world), "camera": "wrist"})
         self.frames.append(
