@@ -96,7 +96,8 @@ class LookConfig:
     track_inliers: float = 0.6  # ... and the looser fraction of points on the surface
     track_fit_score: float = 0.014  # ... and the looser fit score (a far clamp's wanders about 0.011 with the noise)
     near_residual: float = 0.0015  # seen from the hand (35 cm away): a clamp's points fit to 1.0-1.3 mm, m ...
-    near_inliers: float = 0.92  # ... 96-100 % of them on the surface, a distractor's 87 % at best
+    near_inliers: float = 0.92  # ... 96-100 % of them on the surface
+    near_extent_mm: tuple[float, float] = (32.0, 15.0)  # ... and seen whole, they span 34-43 x 16-23 mm along its x, y
 
 
 def fit_summary(pose: ObjectPose) -> dict[str, float]:
@@ -135,6 +136,19 @@ def plausible(pose: ObjectPose, cfg: LookConfig, kept_here: bool = False, fitted
     if kept_here or fitted_here:
         return fits(pose, cfg, cfg.max_residual, cfg.min_inliers)
     return fits(pose, cfg, cfg.confirm_residual, cfg.confirm_inliers)
+
+
+def seen_whole(pose: ObjectPose, cfg: LookConfig) -> bool:
+    """True when an estimate from the camera on the hand fits a clamp as one seen whole from close by does:
+    the residual and inlier fraction of ``cfg.near_*``, its points spanning ``cfg.near_extent_mm`` along the
+    clamp's x and y (a sphere or a capsule the clamp model is fitted to spans less)."""
+    extent = pose.info.get("extent_mm", (0.0, 0.0))
+    return bool(
+        pose.residual <= cfg.near_residual
+        and pose.info["inliers"] >= cfg.near_inliers
+        and extent[0] >= cfg.near_extent_mm[0]
+        and extent[1] >= cfg.near_extent_mm[1]
+    )
 
 
 def near(p: np.ndarray, places: list[np.ndarray]) -> bool:
@@ -260,8 +274,8 @@ class Cleanup:
     def look_behind_bin(self) -> list[ObjectPose]:
         """Clamp estimates from the camera on the hand, held over the workstation camera's blind spot behind
         the bin (:mod:`demo.blind_spot`), the hand home again after; [] when there is no blind spot within
-        reach or nothing there fits a clamp as tightly as a weak detection must, and as tightly as a clamp
-        seen from close by does (``near_residual``, ``near_inliers``)."""
+        reach or nothing there fits a clamp as tightly as a weak detection must, and as a clamp seen whole
+        from close by does (:func:`seen_whole`)."""
         world = self.world
         region = blind_spot(self.T_bin, self.perception.calib.T_base_camera)
         if region is None:
@@ -279,7 +293,7 @@ class Cleanup:
         dets = objects_in(region, capture.depth, capture.K, T_base_camera, self.T_bin)
         poses = [p for p in seen.refit(dets, capture) if p is not None]
         cfg = self.look_cfg
-        near = [p.residual <= cfg.near_residual and p.info["inliers"] >= cfg.near_inliers for p in poses]
+        near = [seen_whole(p, cfg) for p in poses]
         ok_ = [n and plausible(p, cfg) and self.on_table(p.T_base_object[:3, 3]) for p, n in zip(poses, near)]
         self.known = None  # the next look is the workstation camera's again: nothing to compare with
         self.looks.append({**accounting.look_summary(poses, ok_, [], world), "camera": "wrist"})

@@ -7,7 +7,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from demo.cleanup import Cleanup, LookConfig, Memory, fits, near, plausible
+from demo.cleanup import Cleanup, LookConfig, Memory, fits, near, plausible, seen_whole
 from pose.records import ObjectPose
 
 CFG = LookConfig()
@@ -120,3 +120,19 @@ def test_after_a_missed_grasp_the_other_resting_poses_get_their_turn() -> None:
     stays = memory_of([], [], Refitter(worse))
     stays.memory.note_miss(place, "on_side")
     assert stays.in_other_pose(kept, place, None) is None  # the other poses do not fit: the estimate stays
+
+
+@pytest.mark.parametrize(
+    ("residual", "inliers", "extent", "expected"),
+    [
+        (0.0011, 0.99, [41.2, 22.4, 19.9], True),  # a clamp behind the bin, seen from the hand (seed 2039)
+        (0.0010, 0.99, [34.0, 21.1, 27.6], True),  # ... its points spanning a little less
+        (0.0016, 0.99, [41.0, 22.0, 20.0], False),  # the residual of a clamp seen from afar
+        (0.0012, 0.90, [41.0, 22.0, 20.0], False),  # too few points on the surface
+        (0.0014, 0.93, [27.7, 23.5, 24.6], False),  # a sphere fitted as a clamp (seed 2038 episode 54)
+        (0.0012, 0.95, [40.2, 13.6, 12.3], False),  # a capsule (seed 2039 episode 152, with its fit improved)
+    ],
+)
+def test_seen_whole(residual: float, inliers: float, extent: list[float], expected: bool) -> None:
+    pose = replace(estimate(0.0, residual, inliers), info={"inliers": inliers, "extent_mm": extent})
+    assert seen_whole(pose, CFG) is expected
