@@ -97,7 +97,7 @@ class LookConfig:
     track_fit_score: float = 0.014  # ... and the looser fit score (a far clamp's wanders about 0.011 with the noise)
     near_residual: float = 0.0015  # seen from the hand (35 cm away): a clamp's points fit to 1.0-1.3 mm, m ...
     near_inliers: float = 0.92  # ... 96-100 % of them on the surface
-    near_extent_mm: tuple[float, float] = (32.0, 15.0)  # ... and seen whole, they span 34-43 x 16-23 mm along its x, y
+    near_length_mm: float = 32.0  # ... and seen whole, they span 34-43 mm along the clamp's x (a sphere 28)
 
 
 def fit_summary(pose: ObjectPose) -> dict[str, float]:
@@ -140,14 +140,11 @@ def plausible(pose: ObjectPose, cfg: LookConfig, kept_here: bool = False, fitted
 
 def seen_whole(pose: ObjectPose, cfg: LookConfig) -> bool:
     """True when an estimate from the camera on the hand fits a clamp as one seen whole from close by does:
-    the residual and inlier fraction of ``cfg.near_*``, its points spanning ``cfg.near_extent_mm`` along the
-    clamp's x and y (a sphere or a capsule the clamp model is fitted to spans less)."""
-    extent = pose.info.get("extent_mm", (0.0, 0.0))
+    the residual and inlier fraction of ``cfg.near_*``, its points spanning ``cfg.near_length_mm`` along the
+    clamp's x (a sphere the clamp model is fitted to spans less; its width depends on how it lies)."""
+    length = pose.info.get("extent_mm", (0.0,))[0]
     return bool(
-        pose.residual <= cfg.near_residual
-        and pose.info["inliers"] >= cfg.near_inliers
-        and extent[0] >= cfg.near_extent_mm[0]
-        and extent[1] >= cfg.near_extent_mm[1]
+        pose.residual <= cfg.near_residual and pose.info["inliers"] >= cfg.near_inliers and length >= cfg.near_length_mm
     )
 
 

@@ -130,7 +130,9 @@ def test_after_a_missed_grasp_the_other_resting_poses_get_their_turn() -> None:
         (0.0016, 0.99, [41.0, 22.0, 20.0], False),  # the residual of a clamp seen from afar
         (0.0012, 0.90, [41.0, 22.0, 20.0], False),  # too few points on the surface
         (0.0014, 0.93, [27.7, 23.5, 24.6], False),  # a sphere fitted as a clamp (seed 2038 episode 54)
-        (0.0012, 0.95, [40.2, 13.6, 12.3], False),  # a capsule (seed 2039 episode 152, with its fit improved)
+        (0.00157, 0.82, [40.2, 13.6, 12.3], False),  # a capsule: its fit (seed 2039 episode 152)
+        (0.0010, 1.00, [38.8, 14.1, 28.0], True),  # a clamp seen narrow (seed 2040 episode 85)
+        (0.0010, 0.99, [31.0, 22.0, 20.0], False),  # points spanning less than a clamp's length
     ],
 )
 def test_seen_whole(residual: float, inliers: float, extent: list[float], expected: bool) -> None:
