@@ -62,7 +62,6 @@ from demo.records import Attempt, LookFrame
 from pose.records import ObjectPose
 from sim import robot
 from sim.workcell import BIN_WALL
-from sim.workcell import tcp_from_wrist_camera as wrist_camera
 from sim.world import World
 
 SAME_CLAMP_M = 0.02
@@ -234,19 +233,28 @@ class Cleanup:
             for p, q, k in zip(poses, places, ok)
         )
         self.known = Known(capture.rgb, tuple(kept))
-        self.looks.append(accounting.look_summary(poses, ok, skipped, self.world))
+        self.record(capture, self.perception.calib.K, self.perception.calib.T_base_camera, poses, ok, skipped)
+        return [p for p in kept if self.on_table(p.T_base_object[:3, 3])]
+
+    def record(
+        self, capture: Any, K: np.ndarray, T_base_camera: np.ndarray, poses: list[ObjectPose], ok: list[bool],
+        skipped: list[Any], **summary: Any,
+    ) -> None:  # fmt: skip
+        """Note one look for the report (its estimates against the truth, plus ``summary``) and for the
+        picture and the recording (the capture through the camera the robot knows, ``K`` (3, 3) and
+        ``T_base_camera`` (4, 4); its estimates kept and refused)."""
+        self.looks.append({**accounting.look_summary(poses, ok, skipped, self.world), **summary})
         self.frames.append(
             LookFrame(
                 rgb=capture.rgb,
                 depth=capture.depth,
-                K=self.perception.calib.K,
-                T_base_camera=self.perception.calib.T_base_camera,
-                poses=kept,
+                K=K,
+                T_base_camera=T_base_camera,
+                poses=[p for p, k in zip(poses, ok) if k],
                 refused=[p for p, k in zip(poses, ok) if not k],
                 truth={n: self.world.pose_of(n) for n in self.world.on_table()},
             )
         )
-        return [p for p in kept if self.on_table(p.T_base_object[:3, 3])]
 
     def in_kept_pose(self, pose: ObjectPose, place: np.ndarray, capture: Any) -> ObjectPose | None:
         """A refused estimate fitted again in the resting pose an earlier look kept at its place, when that
@@ -284,28 +292,16 @@ class Cleanup:
         world.follow(path, segment_times(path, np.zeros((60, 3)), 2.0))
         world.settle(0.3)
         capture = world.capture_wrist()
-        T_base_camera = world.tcp_pose() @ wrist_camera()  # the arm's own kinematics and the camera's mount
+        T_base_camera = world.wrist_camera_pose()  # the arm's own kinematics and the camera's mount
         self.go_home()
         seen = self.perception.through(capture.K, T_base_camera)
         dets = objects_in(region, capture.depth, capture.K, T_base_camera, self.T_bin)
         poses = [p for p in seen.refit(dets, capture) if p is not None]
         cfg = self.look_cfg
-        near = [seen_whole(p, cfg) for p in poses]
-        ok_ = [n and plausible(p, cfg) and self.on_table(p.T_base_object[:3, 3]) for p, n in zip(poses, near)]
+        kept = [seen_whole(p, cfg) and plausible(p, cfg) and self.on_table(p.T_base_object[:3, 3]) for p in poses]
         self.known = None  # the next look is the workstation camera's again: nothing to compare with
-        self.looks.append({**accounting.look_summary(poses, ok_, [], world), "camera": "wrist"})
-        self.frames.append(
-            LookFrame(
-                rgb=capture.rgb,
-                depth=capture.depth,
-                K=capture.K,
-                T_base_camera=T_base_camera,
-                poses=[p for p, k in zip(poses, ok_) if k],
-                refused=[p for p, k in zip(poses, ok_) if not k],
-                truth={n: world.pose_of(n) for n in world.on_table()},
-            )
-        )
-        return [p for p, k in zip(poses, ok_) if k]
+        self.record(capture, capture.K, T_base_camera, poses, kept, [], camera="wrist")
+        return [p for p, k in zip(poses, kept) if k]
 
     def on_table(self, p: np.ndarray) -> bool:
         """True when an estimated position (3,) is a clamp still to clear: not in the bin, not given up."""
