@@ -31,6 +31,8 @@ cause:
 Two per-clamp outcomes complete the list at the end of an episode:
 ``not_detected`` (a reachable clamp left on the table that was never targeted)
 and ``timeout`` (targeted but still on the table when the attempts ran out).
+A clamp never targeted because the hand's check took it for something else
+(:meth:`demo.cleanup.Cleanup.checked`) is left ``refused``.
 ``disturbed`` is counted per attempt that moved another clamp by more than
 :data:`DISTURB_MM` without picking it.
 """
@@ -72,7 +74,7 @@ IN_HAND_M = 0.06
 """A clamp within this distance of the TCP is in the hand (m)."""
 HIDDEN_VISIBLE = 0.15
 """A clamp less visible than this to the camera at the start (fraction of its unoccluded pixels) is hidden."""
-LEFT_CAUSES = ("hidden", "not_detected", "given_up", "timeout", "lost")
+LEFT_CAUSES = ("hidden", "not_detected", "refused", "given_up", "timeout", "lost")
 """Why a reachable clamp is not in the bin at the end (:func:`left_cause`)."""
 
 

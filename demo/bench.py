@@ -225,6 +225,7 @@ def summarise(cfg: BenchConfig, reports: dict[int, dict[str, Any]]) -> dict[str,
         "failures": dict(failures),
         "left_on_table": dict(left),
         "attempts_out_of_reach": out_of_reach,
+        "checks": check_counts(eps),
         "wall_seconds_per_clamp": round(wall / clamps, 2) if clamps else 0.0,
         "calibration_seconds_per_clamp": round(calibration / clamps, 2) if clamps else 0.0,
         "sim_seconds_per_clamp": round(sim / clamps, 2) if clamps else 0.0,
@@ -241,6 +242,15 @@ def summarise(cfg: BenchConfig, reports: dict[int, dict[str, Any]]) -> dict[str,
             for k in sorted(reports)
         ],
     }
+
+
+def check_counts(reports: list[dict[str, Any]]) -> dict[str, int]:
+    """The hand's checks of doubtful targets over ``reports``: how many, how many it refused, and how many
+    of those were clamps after all (from the truth each check's look was recorded with)."""
+    looks = [L for r in reports for L in r["looks"] if L.get("camera") == "check"]
+    refused = [L for L in looks if not L["confirmed"]]
+    clamps = sum(c["left"] == "refused" for r in reports for c in r["clamp_records"])
+    return {"looks": len(looks), "refused": len(refused), "refused_clamps": clamps}
 
 
 Executor = Callable[[Skills, list[tuple[int, DemoConfig]], int], Iterator[tuple[Any, dict[str, Any]]]]

@@ -19,9 +19,15 @@ One attempt (:meth:`Cleanup.attempt`):
    the resting pose kept there (:meth:`Cleanup.in_kept_pose`);
 2. the target is the clamp nearest the robot base (the arm then never reaches
    over an unpicked clamp), skipping clamps given up;
-3. the whole pick, lift and place is planned and checked by IK
+3. a doubtful target (a weak detection, or one fitted as loosely as false
+   detections are: :func:`needs_check`) is checked first by the camera on
+   the hand, held 35 cm above it (:meth:`Cleanup.checked`): from close by a
+   clamp's points fit the model to 1.0-1.4 mm, a capsule's, a box's or a
+   cone's to 1.6 mm or worse (:func:`checks_out`).  A target the check
+   refuses is given up without an attempt;
+4. the whole pick, lift and place is planned and checked by IK
    (:func:`demo.planning.plan_cycle`) before the arm moves;
-4. grasp, lift, carry, release; then home, out of the camera's view.
+5. grasp, lift, carry, release; then home, out of the camera's view.
 
 Before the table is called clear, one more look detects in zoomed windows of
 the picture as well (:meth:`detector.Detector.detect_zoomed`): it finds small,
@@ -42,7 +48,7 @@ A clamp that was missed is retried differently, never identically: each
 further try of the same clamp (the estimate within :data:`SAME_CLAMP_M`)
 starts from the next entry of :data:`RETRIES`: lower, then the other half
 turn of the hand, then both.  After :data:`MAX_TRIES` tries, or when no plan
-is executable, the clamp is given up.
+is executable twice, the clamp is given up.
 """
 
 from __future__ import annotations
@@ -52,6 +58,7 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
+import shapely.geometry as sg
 
 from demo import accounting, collision, planning
 from demo.accounting import Watch
@@ -77,6 +84,8 @@ RELEASE_DEPENETRATION = 0.5
 (:meth:`sim.world.World.limit_depenetration`)."""
 ATTEMPT_BUDGET_S = 60.0
 """Simulated seconds an attempt may take before it counts as a timeout."""
+CHECK_RADIUS_M = 0.04
+"""The hand checks a doubtful target within this distance of its estimate (m)."""
 
 
 @dataclass(frozen=True)
@@ -97,6 +106,8 @@ class LookConfig:
     near_residual: float = 0.0015  # seen from the hand (35 cm away): a clamp's points fit to 1.0-1.3 mm, m ...
     near_inliers: float = 0.92  # ... 96-100 % of them on the surface
     near_length_mm: float = 32.0  # ... and seen whole, they span 34-43 mm along the clamp's x (a sphere 28)
+    check_residual: float = 0.0016  # a target fitted this loosely (false detections: 1.74-2.3 mm) is checked ...
+    check_inliers: float = 0.86  # ... by the hand: clamps 0.89-1.0 of their points on the surface, others <= 0.84
 
 
 def fit_summary(pose: ObjectPose) -> dict[str, float]:
@@ -147,6 +158,19 @@ def seen_whole(pose: ObjectPose, cfg: LookConfig) -> bool:
     )
 
 
+def checks_out(pose: ObjectPose, cfg: LookConfig) -> bool:
+    """True when an estimate from the camera on the hand, held over a doubtful target, fits a clamp: the
+    residual of ``cfg.near_residual`` and the inlier fraction of ``cfg.check_inliers``.  Unlike
+    :func:`seen_whole` it asks for no length: a clamp standing on its end shows the hand only its end."""
+    return bool(pose.residual <= cfg.near_residual and pose.info["inliers"] >= cfg.check_inliers)
+
+
+def needs_check(pose: ObjectPose, cfg: LookConfig) -> bool:
+    """True when a workstation camera's estimate is doubtful enough for the hand to check it first: a weak
+    detection, or one whose points fit the clamp no better than ``cfg.check_residual``."""
+    return bool(pose.score < cfg.min_score or pose.residual >= cfg.check_residual)
+
+
 def near(p: np.ndarray, places: list[np.ndarray]) -> bool:
     """True when the point (3,) lies within :data:`SAME_CLAMP_M` of one of ``places`` (m)."""
     return any(np.linalg.norm(q - p) < SAME_CLAMP_M for q in places)
@@ -159,6 +183,7 @@ class Memory:
     tried: list[tuple[np.ndarray, int]] = field(default_factory=list)  # (position (3,), tries)
     given_up: list[np.ndarray] = field(default_factory=list)
     missed: list[tuple[np.ndarray, str]] = field(default_factory=list)  # (position, resting pose of a missed grasp)
+    unplanned: list[np.ndarray] = field(default_factory=list)  # where no plan could be executed
 
     def tries(self, p: np.ndarray) -> int:
         return max((n for q, n in self.tried if np.linalg.norm(q - p) < SAME_CLAMP_M), default=0)
@@ -176,12 +201,24 @@ class Memory:
     def abandoned(self, p: np.ndarray) -> bool:
         return near(p, self.given_up)
 
+    def note_unplanned(self, p: np.ndarray) -> None:
+        """No plan of the clamp at ``p`` (3,) could be executed: it is tried once more, from the next look's
+        estimate and the next entry of :data:`RETRIES`, then given up."""
+        if near(p, self.unplanned):
+            self.give_up(p)
+        self.unplanned.append(p.copy())
+        self.note(p)
+
     def note_miss(self, p: np.ndarray, resting: str) -> None:
         self.missed.append((p.copy(), resting))
 
     def missed_poses(self, p: np.ndarray) -> set[str]:
         """The resting poses of the grasps that closed on nothing at ``p`` (3,)."""
         return {r for q, r in self.missed if np.linalg.norm(q - p) < SAME_CLAMP_M}
+
+
+HandLook = tuple[Any, np.ndarray, np.ndarray, list[ObjectPose], list[bool]]
+"""One look of the camera on the hand: (capture, K (3, 3), T_base_camera (4, 4), estimates, kept)."""
 
 
 class Cleanup:
@@ -196,6 +233,8 @@ class Cleanup:
         self.bin_boxes = collision.bin_boxes(self.T_bin)  # its depth points are left to these boxes
         self.memory = Memory()
         self.targeted: set[str] = set()  # true clamps aimed at (accounting only)
+        self.refused: set[str] = set()  # true clamps the hand's check refused (accounting only)
+        self.confirmed_places: list[np.ndarray] = []  # where the hand's check saw a clamp (3,), m
         self.frames: list[LookFrame] = []  # per look, for the picture and the recording
         self.looks: list[dict[str, Any]] = []  # per look, what was seen against the truth (for the report)
         self.kept_places: list[np.ndarray] = []  # where any look kept a clamp estimate (3,), m
@@ -204,6 +243,7 @@ class Cleanup:
         self.doubted = False  # the last look refused a strong detection where an earlier one kept a clamp
         self.known: Known | None = None  # what the last look kept, reused where its pixels did not change
         self.blind_clear = False  # the look into the blind spot behind the bin found nothing (or there is none)
+        self.seen_frame = -1  # the frame of the look the targets come from (its depth points are the obstacles)
 
     # ------------------------------------------------------------- looking
     def look(self, zoomed: bool = False) -> list[ObjectPose]:
@@ -234,6 +274,7 @@ class Cleanup:
         )
         self.known = Known(capture.rgb, tuple(kept))
         self.record(capture, self.perception.calib.K, self.perception.calib.T_base_camera, poses, ok, skipped)
+        self.seen_frame = len(self.frames) - 1
         return [p for p in kept if self.on_table(p.T_base_object[:3, 3])]
 
     def record(
@@ -281,14 +322,50 @@ class Cleanup:
         the bin (:mod:`demo.blind_spot`), the hand home again after; [] when there is no blind spot within
         reach or nothing there fits a clamp as tightly as a weak detection must, and as a clamp seen whole
         from close by does (:func:`seen_whole`)."""
-        world = self.world
         region = blind_spot(self.T_bin, self.perception.calib.T_base_camera)
         if region is None:
             return []
+        cfg = self.look_cfg
+        found = self.hand_look(region, lambda p: seen_whole(p, cfg) and self.on_table(p.T_base_object[:3, 3]))
+        if found is None:
+            return []
+        self.record(*found, [], camera="wrist")
+        self.seen_frame = len(self.frames) - 1  # the targets come from this look: its points are the obstacles
+        return [p for p, k in zip(found[3], found[4]) if k]
+
+    def checked(self, target: ObjectPose) -> bool:
+        """True when the camera on the hand, held over ``target``, sees a clamp there (:func:`checks_out`,
+        anywhere within :data:`CHECK_RADIUS_M`: an estimate from afar may be that far off), or cannot get
+        there to look."""
+        p = target.T_base_object[:3, 3]
+        region = sg.Point(float(p[0]), float(p[1])).buffer(CHECK_RADIUS_M)
+        found = self.hand_look(region, lambda x: checks_out(x, self.look_cfg))
+        if found is None:
+            return True
+        ok = any(found[4])
+        clamp, dist = accounting.nearest(p, self.world.clamp_poses(), set(self.world.on_table()))
+        if ok:
+            self.confirmed_places.append(p.copy())
+        elif dist <= accounting.FALSE_DETECTION_M:
+            self.refused.add(clamp)  # accounting only: a clamp the check took for something else
+        self.record(*found, [], camera="check", target=[round(float(v), 4) for v in p], confirmed=ok)
+        return ok
+
+    def doubted_target(self, target: ObjectPose) -> bool:
+        """True when the hand should check ``target`` (:func:`needs_check`) and has not confirmed a clamp
+        at its place before."""
+        return needs_check(target, self.look_cfg) and not near(target.T_base_object[:3, 3], self.confirmed_places)
+
+    def hand_look(self, region: sg.Polygon, keep: Any) -> HandLook | None:
+        """What stands above the table in ``region`` (base frame xy, m), seen by the camera on the hand held
+        above it, the hand home again after: (capture, K (3, 3), T_base_camera (4, 4), estimates, kept), an
+        estimate kept when it fits a clamp as tightly as a weak detection must and ``keep(estimate)``;
+        None when the hand cannot get there without a collision."""
+        world = self.world
         q, ok = solve_far(world.solve_ik, view_pose(region), world.qpos())
         path = np.linspace(world.qpos(), q, 60)
         if not ok or collision.first_collision(collision.Scene(self.workcell, np.zeros((0, 3))), path):
-            return []
+            return None
         world.follow(path, segment_times(path, np.zeros((60, 3)), 2.0))
         world.settle(0.3)
         capture = world.capture_wrist()
@@ -297,11 +374,9 @@ class Cleanup:
         seen = self.perception.through(capture.K, T_base_camera)
         dets = objects_in(region, capture.depth, capture.K, T_base_camera, self.T_bin)
         poses = [p for p in seen.refit(dets, capture) if p is not None]
-        cfg = self.look_cfg
-        kept = [seen_whole(p, cfg) and plausible(p, cfg) and self.on_table(p.T_base_object[:3, 3]) for p in poses]
+        kept = [plausible(p, self.look_cfg) and bool(keep(p)) for p in poses]
         self.known = None  # the next look is the workstation camera's again: nothing to compare with
-        self.record(capture, capture.K, T_base_camera, poses, kept, [], camera="wrist")
-        return [p for p, k in zip(poses, kept) if k]
+        return capture, capture.K, T_base_camera, poses, kept
 
     def on_table(self, p: np.ndarray) -> bool:
         """True when an estimated position (3,) is a clamp still to clear: not in the bin, not given up."""
@@ -371,7 +446,7 @@ class Cleanup:
         watch = Watch(world.clamp_poses(), set(world.on_table()))
         plan_name, detail, failed = "", f"try {tries + 1}" if tries else "", False
         support_z = float(target.info.get("support_z", p[2]))
-        frame = self.frames[-1]
+        frame = self.frames[self.seen_frame]
         scene = collision.Scene(
             self.workcell,
             collision.obstacle_points(
@@ -384,10 +459,11 @@ class Cleanup:
             )
         except Unreachable:
             failed, detail = True, " | ".join(f[:100] for f in self.planner.failures[:16])
-            self.memory.give_up(p)
+            self.memory.note_unplanned(p)
         if not failed:
             plan_name = f"{cycle.grasp.name} {cycle.pick.name} / {cycle.place.name}"
-            self.frames[-1] = replace(frame, plans={"pick": cycle.pick.positions, "place": cycle.place.positions})
+            plans = {"pick": cycle.pick.positions, "place": cycle.place.positions}
+            self.frames[self.seen_frame] = replace(frame, plans=plans)
             if not self.execute(cycle, watch):
                 self.memory.note_miss(p, str(target.info.get("resting_pose")))
             self.memory.note(p)
@@ -417,21 +493,31 @@ class Cleanup:
         )
 
     def run(self, max_attempts: int, progress: bool = False) -> list[Attempt]:
-        """Attempts until nothing is left to try or ``max_attempts`` ran out."""
+        """Attempts until nothing is left to try or ``max_attempts`` ran out; a target the hand's check
+        refuses (:meth:`checked`) is given up without an attempt."""
         attempts: list[Attempt] = []
+        refused = 0
         self.go_home()
-        for _ in range(max_attempts):
+        while len(attempts) < max_attempts and refused < max_attempts:
             poses = self.look()
             if not poses and (self.fitted_places or self.doubted):
                 poses = self.look()  # detections that may be clamps: a second look takes them or not
             if not poses:
                 poses = self.look(zoomed=True)  # before the table is called clear: the small, far clamps
-            if not poses and not self.blind_clear:
+            from_hand = not poses and not self.blind_clear
+            if from_hand:
                 poses = self.look_behind_bin()  # ... and what the bin hides from the camera
                 self.blind_clear = not poses
             if not poses:
                 break
-            attempts.append(self.attempt(self.choose(poses)))
+            target = self.choose(poses)
+            if not from_hand and self.doubted_target(target) and not self.checked(target):
+                self.memory.give_up(target.T_base_object[:3, 3])
+                refused += 1
+                if progress:
+                    print(f"demo: the hand's check refused a detection (score {target.score:.2f})", flush=True)
+                continue
+            attempts.append(self.attempt(target))
             if progress:
                 a = attempts[-1]
                 print(

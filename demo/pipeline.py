@@ -24,6 +24,7 @@ errors and outcomes (:mod:`demo.accounting`), never to act.
 from __future__ import annotations
 
 import time
+from collections.abc import Collection
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -108,14 +109,17 @@ def clamp_records(world: World) -> list[ClampRecord]:
     return out
 
 
-def account_leftovers(report: Report, world: World, targeted: set[str]) -> None:
-    """Mark what ended in the bin and why the rest is still on the table."""
+def account_leftovers(report: Report, world: World, targeted: set[str], refused: Collection[str] = ()) -> None:
+    """Mark what ended in the bin and why the rest is still on the table (``refused``: never targeted,
+    because the hand's check took them for something else)."""
     on_table = set(world.on_table())
     given_up = {a.target for a in report.attempts if a.outcome == "path_unreachable"}
     for rec in report.clamp_records:
         rec.placed = world.in_bin(rec.name)
         if rec.name in on_table:
-            rec.left = "not_detected" if rec.name not in targeted else "given_up" if rec.name in given_up else "timeout"
+            rec.left = "given_up" if rec.name in given_up else "timeout"
+            if rec.name not in targeted:
+                rec.left = "refused" if rec.name in refused else "not_detected"
     report.placed = sum(r.placed for r in report.clamp_records)
     report.reachable = sum(r.reachable for r in report.clamp_records)
     report.placed_reachable = sum(r.placed and r.reachable for r in report.clamp_records)
@@ -157,7 +161,7 @@ def clear_table(
     report.looks = cleanup.looks
     for a in report.attempts:
         a.category = CATEGORY_NAME.get(int(a.category), a.category)
-    account_leftovers(report, world, cleanup.targeted)
+    account_leftovers(report, world, cleanup.targeted, cleanup.refused)
     return cleanup
 
 

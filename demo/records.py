@@ -38,7 +38,7 @@ class ClampRecord:
     reachable: bool  # some grasp of it has an IK solution (decided on its true starting pose)
     visible: float = 1.0  # visible fraction in the workstation camera at the start (occluded: < 1)
     placed: bool = False  # in the bin at the end
-    left: str = ""  # why it is still on the table at the end: not_detected | given_up | timeout
+    left: str = ""  # why it is still on the table at the end: not_detected | refused | given_up | timeout
 
 
 @dataclass

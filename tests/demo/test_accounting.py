@@ -102,6 +102,7 @@ def test_pose_errors_use_the_grasped_axis() -> None:
         (False, True, "not_detected", 0.6, "not_detected"),
         (False, True, "not_detected", None, "hidden"),  # no visibility on record
         (False, True, "given_up", 0.9, "given_up"),
+        (False, True, "refused", 0.9, "refused"),  # the hand's check took it for something else
         (False, True, "timeout", 0.9, "timeout"),
         (False, True, None, 0.9, "lost"),  # neither on the table nor in the bin
     ],

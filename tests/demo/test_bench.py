@@ -81,7 +81,10 @@ def test_the_bench_writes_every_episode_and_its_totals(pool_bench: Path) -> None
         "not_detected", "false_detection", "pose_error", "path_unreachable", "grasp_missed", "slipped",
         "dropped_outside_bin", "disturbed", "timeout",
     }  # fmt: skip
-    assert set(summary["left_on_table"]) == {"hidden", "not_detected", "given_up", "timeout", "lost"}
+    assert set(summary["left_on_table"]) == {"hidden", "not_detected", "refused", "given_up", "timeout", "lost"}
+    checks = [L for r in reports for L in r["looks"] if L.get("camera") == "check"]
+    assert summary["checks"]["looks"] == len(checks)
+    assert summary["checks"]["refused"] == sum(not L["confirmed"] for L in checks)
     left = sum(c["reachable"] and not c["placed"] for r in reports for c in r["clamp_records"])
     assert sum(summary["left_on_table"].values()) == left
     # every episode calibrates its camera, inside its wall time; the bench's own time per clamp is the last run's

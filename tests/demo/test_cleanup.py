@@ -7,7 +7,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from demo.cleanup import Cleanup, LookConfig, Memory, fits, near, plausible, seen_whole
+from demo.cleanup import Cleanup, LookConfig, Memory, checks_out, fits, near, needs_check, plausible, seen_whole
 from pose.records import ObjectPose
 
 CFG = LookConfig()
@@ -138,3 +138,39 @@ def test_after_a_missed_grasp_the_other_resting_poses_get_their_turn() -> None:
 def test_seen_whole(residual: float, inliers: float, extent: list[float], expected: bool) -> None:
     pose = replace(estimate(0.0, residual, inliers), info={"inliers": inliers, "extent_mm": extent})
     assert seen_whole(pose, CFG) is expected
+
+
+@pytest.mark.parametrize(
+    ("residual", "inliers", "expected"),
+    [
+        (0.00101, 0.993, True),  # a clamp seen whole from the hand (seed 2039 episode 46)
+        (0.00102, 0.991, True),  # a clamp on its end: its end only, no length asked for (seed 2040 episode 3)
+        (0.00138, 0.887, True),  # the loosest clamp of 54 checks (seed 2038 episode 2)
+        (0.00164, 0.833, False),  # the tightest distractor of 20: a cylinder (seed 2040 episode 30)
+        (0.00184, 0.842, False),  # a distractor with the most points on the surface (seed 2040 episode 44)
+        (0.00227, 0.692, False),  # a capsule (seed 2039 episode 38)
+        (0.00140, 0.930, True),  # a sphere the hand saw fit (seed 2038 episode 54): the check lets it pass
+    ],
+)
+def test_checks_out(residual: float, inliers: float, expected: bool) -> None:
+    assert checks_out(estimate(0.0, residual, inliers), CFG) is expected
+
+
+@pytest.mark.parametrize(
+    ("score", "residual", "expected"),
+    [
+        (0.9, 0.0012, False),  # strong and tight: acted on at once
+        (0.9, 0.0016, True),  # strong, but fitted as loosely as false detections are (>= 1.74 mm)
+        (0.3, 0.0012, True),  # weak
+    ],
+)
+def test_needs_check(score: float, residual: float, expected: bool) -> None:
+    assert needs_check(estimate(score, residual, 0.9), CFG) is expected
+
+
+def test_a_clamp_without_a_plan_is_tried_once_more_then_given_up() -> None:
+    memory, p = Memory(), np.array([0.5, 0.1, 0.01])
+    memory.note_unplanned(p)
+    assert not memory.abandoned(p) and memory.tries(p) == 1
+    memory.note_unplanned(p + [0.005, 0.0, 0.0])  # the next look's estimate of the same clamp
+    assert memory.abandoned(p)
