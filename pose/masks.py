@@ -35,5 +35,6 @@ def dark_mask(rgb: NDArray[np.uint8], bbox_xyxy: ArrayLike, pad: int = 3) -> NDA
 
 
 def with_dark_mask(rgb: NDArray[np.uint8], det: Detection) -> Detection:
-    """The detection with its :func:`dark_mask` (any mask it had is replaced)."""
-    return Detection(det.bbox_xyxy, det.score, det.category_id, dark_mask(rgb, det.bbox_xyxy))
+    """The detection with its :func:`dark_mask`, within the mask it had if it had one."""
+    dark = dark_mask(rgb, det.bbox_xyxy)
+    return Detection(det.bbox_xyxy, det.score, det.category_id, dark if det.mask is None else dark & det.mask)
