@@ -40,6 +40,9 @@ RIM_Z = 0.01
 """The rim is cast onto this height above the table (m): a clamp's middle."""
 VIEW_HEIGHT = 0.35
 """The wrist camera looks down from this height above the table (m)."""
+NEAR_VIEWS = ((0.25, 0.0), (0.30, 30.0))
+"""(distance m, tilt deg) of the views tried, in order, where the arm cannot reach the view from
+:data:`VIEW_HEIGHT` straight above (far out): lower, then leaning out from nearer the base."""
 MAX_OBJECT_HEIGHT = 0.06
 """Depth points higher than this above their support are the hand's own fingers, not objects (m)."""
 MIN_PIXELS = 25
@@ -70,18 +73,21 @@ def blind_spot(T_base_bin: FloatArray, T_base_camera: FloatArray) -> sg.Polygon 
     return hidden if isinstance(hidden, sg.Polygon) else max(hidden.geoms, key=lambda g: g.area)
 
 
-def view_pose(region: sg.Polygon) -> FloatArray:
-    """T_base_tcp (4, 4) of the hand pointing down with the wrist camera :data:`VIEW_HEIGHT` above the
-    region's centroid, the camera's x axis (and the TCP's) pointing away from the robot base."""
+def view_pose(region: sg.Polygon, distance: float = VIEW_HEIGHT, tilt_deg: float = 0.0) -> FloatArray:
+    """T_base_tcp (4, 4) of the hand with the wrist camera looking at the table at the region's centroid from
+    ``distance`` (m) along its optical axis, the axis tilted ``tilt_deg`` from straight down towards the
+    robot base (the camera then stands nearer the base), the camera's x axis (and the TCP's) pointing away
+    from the base."""
     c = np.array(region.centroid.coords[0])
     out = c / max(float(np.linalg.norm(c)), 1e-9)
+    s, k = np.sin(np.radians(tilt_deg)), np.cos(np.radians(tilt_deg))
     T = np.eye(4)
-    # TCP z down, x outwards: y = z x x
-    T[:3, 0] = [out[0], out[1], 0.0]
-    T[:3, 2] = [0.0, 0.0, -1.0]
+    # TCP z along the optical axis (down, leaning outwards by the tilt), x outwards and up by it: y = z x x
+    T[:3, 2] = [s * out[0], s * out[1], -k]
+    T[:3, 0] = [k * out[0], k * out[1], s]
     T[:3, 1] = np.cross(T[:3, 2], T[:3, 0])
-    camera = T[:3, :3] @ np.asarray(wc.WRIST_CAMERA_OFFSET)
-    T[:3, 3] = [c[0] - camera[0], c[1] - camera[1], wc.TABLE_TOP_Z + VIEW_HEIGHT - camera[2]]
+    eye = np.array([c[0], c[1], wc.TABLE_TOP_Z]) - distance * T[:3, 2]
+    T[:3, 3] = eye - T[:3, :3] @ np.asarray(wc.WRIST_CAMERA_OFFSET)
     return T
 
 

@@ -62,7 +62,7 @@ import shapely.geometry as sg
 
 from demo import accounting, collision, planning
 from demo.accounting import Watch
-from demo.blind_spot import blind_spot, objects_in, view_pose
+from demo.blind_spot import NEAR_VIEWS, VIEW_HEIGHT, blind_spot, objects_in, view_pose
 from demo.motion import Unreachable, joint_path, segment_times, solve_far, straight_line
 from demo.perception import Known, better
 from demo.records import Attempt, LookFrame
@@ -357,15 +357,26 @@ class Cleanup:
         at its place before."""
         return needs_check(target, self.look_cfg) and not near(target.T_base_object[:3, 3], self.confirmed_places)
 
+    def view_path(self, region: sg.Polygon) -> np.ndarray | None:
+        """Joint path (60, 9) from here to the first view of ``region`` the arm reaches without a collision,
+        from :data:`~demo.blind_spot.VIEW_HEIGHT` straight above, then :data:`~demo.blind_spot.NEAR_VIEWS`;
+        None when it reaches none."""
+        q0 = self.world.qpos()
+        for distance, tilt in ((VIEW_HEIGHT, 0.0), *NEAR_VIEWS):
+            q, ok = solve_far(self.world.solve_ik, view_pose(region, distance, tilt), q0)
+            path = np.linspace(q0, q, 60)
+            if ok and not collision.first_collision(collision.Scene(self.workcell, np.zeros((0, 3))), path):
+                return path
+        return None
+
     def hand_look(self, region: sg.Polygon, keep: Any) -> HandLook | None:
         """What stands above the table in ``region`` (base frame xy, m), seen by the camera on the hand held
         above it, the hand home again after: (capture, K (3, 3), T_base_camera (4, 4), estimates, kept), an
         estimate kept when it fits a clamp as tightly as a weak detection must and ``keep(estimate)``;
         None when the hand cannot get there without a collision."""
         world = self.world
-        q, ok = solve_far(world.solve_ik, view_pose(region), world.qpos())
-        path = np.linspace(world.qpos(), q, 60)
-        if not ok or collision.first_collision(collision.Scene(self.workcell, np.zeros((0, 3))), path):
+        path = self.view_path(region)
+        if path is None:
             return None
         world.follow(path, segment_times(path, np.zeros((60, 3)), 2.0))
         world.settle(0.3)
@@ -474,6 +485,8 @@ class Cleanup:
             self.frames[self.seen_frame] = replace(frame, plans=plans)
             if not self.execute(cycle, watch):
                 self.memory.note_miss(p, str(target.info.get("resting_pose")))
+            else:  # what the check confirmed here is gone: whatever is seen here next is checked afresh
+                self.confirmed_places = [q for q in self.confirmed_places if not near(q, [p])]
             self.memory.note(p)
             self.go_home()
         watch.after = world.clamp_poses()

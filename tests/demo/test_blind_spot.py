@@ -46,6 +46,18 @@ def test_the_view_puts_the_wrist_camera_over_the_blind_spot_looking_down() -> No
     assert np.linalg.det(T[:3, :3]) == pytest.approx(1.0)
 
 
+def test_a_tilted_view_looks_at_the_same_point_from_nearer_the_base() -> None:
+    region = sg.Point(0.72, -0.49).buffer(0.04)  # 0.87 m out: the arm reaches no view straight above it
+    T = view_pose(region, 0.30, 30.0)
+    camera = T @ wc.tcp_from_wrist_camera()
+    target = np.array([0.72, -0.49, wc.TABLE_TOP_Z])
+    np.testing.assert_allclose(camera[:3, 3] + 0.30 * camera[:3, 2], target, atol=1e-12)  # the axis hits it
+    assert np.degrees(np.arccos(-camera[2, 2])) == pytest.approx(30.0)
+    assert np.hypot(*camera[:2, 3]) == pytest.approx(np.hypot(0.72, -0.49) - 0.30 * np.sin(np.radians(30.0)))
+    np.testing.assert_allclose(T[:3, :3] @ T[:3, :3].T, np.eye(3), atol=1e-12)
+    assert np.linalg.det(T[:3, :3]) == pytest.approx(1.0)
+
+
 def test_objects_in_the_blind_spot_are_the_raised_patches_inside_it() -> None:
     T_bin = bin_at(0.5, 0.62)
     region = blind_spot(T_bin, wc.workstation_camera_pose())
