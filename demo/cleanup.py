@@ -336,14 +336,14 @@ class Cleanup:
 
     def checked(self, target: ObjectPose) -> bool:
         """True when the camera on the hand, held over ``target``, sees a clamp there (:func:`checks_out`,
-        anywhere within :data:`CHECK_RADIUS_M`: an estimate from afar may be that far off), or cannot get
-        there to look."""
+        anywhere within :data:`CHECK_RADIUS_M`: an estimate from afar may be that far off), sees nothing
+        there at all (the view missed it: no evidence against the target), or cannot get there to look."""
         p = target.T_base_object[:3, 3]
         region = sg.Point(float(p[0]), float(p[1])).buffer(CHECK_RADIUS_M)
         found = self.hand_look(region, lambda x: checks_out(x, self.look_cfg))
         if found is None:
             return True
-        ok = any(found[4])
+        ok = any(found[4]) or not found[3]
         clamp, dist = accounting.nearest(p, self.world.clamp_poses(), set(self.world.on_table()))
         if ok:
             self.confirmed_places.append(p.copy())
