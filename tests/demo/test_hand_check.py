@@ -34,6 +34,12 @@ def test_the_hand_refuses_a_box_and_confirms_a_clamp(tmp_path: Path) -> None:
     assert cleanup.checked(replace(estimate(0.86, 0.002, 0.7), T_base_object=clamp))
     assert cleanup.looks[-1]["confirmed"] is True and near_any(cleanup.confirmed_places, clamp[:3, 3])
     np.testing.assert_allclose(world.qpos()[:7], robot.HOME_QPOS[:7], atol=0.02)  # home again, out of the view
+    empty = np.eye(4)
+    empty[:3, 3] = [0.75, 0.1, 0.0114]  # bare table: the view shows nothing there, no evidence against it
+    loose = [o.T_world_object[:2, 3] for o in world.spec.objects if o.shape not in ("table", "rail", "bin")]
+    assert min(np.linalg.norm(xy - empty[:2, 3]) for xy in loose) > 0.15
+    assert cleanup.checked(replace(estimate(0.86, 0.002, 0.7), T_base_object=empty))
+    assert cleanup.looks[-1]["estimates"] == [] and cleanup.looks[-1]["confirmed"] is True
 
 
 def near_any(places: list[np.ndarray], p: np.ndarray) -> bool:
