@@ -109,6 +109,8 @@ class LookConfig:
     near_length_mm: float = 32.0  # ... and seen whole, they span 34-43 mm along the clamp's x (a sphere 28)
     check_residual: float = 0.0016  # a target fitted this loosely (false detections: 1.74-2.3 mm) is checked ...
     check_inliers: float = 0.86  # ... by the hand: clamps 0.89-1.0 of their points on the surface, others <= 0.84
+    clamp_length_mm: tuple[float, float] = (40.0, 45.0)  # a patch this long along the clamp's x (seen whole) ...
+    clamp_section_mm: float = 27.0  # ... and at most this across is a clamp the resting poses do not explain
 
 
 def fit_summary(pose: ObjectPose) -> dict[str, float]:
@@ -164,6 +166,15 @@ def checks_out(pose: ObjectPose, cfg: LookConfig) -> bool:
     residual of ``cfg.near_residual`` and the inlier fraction of ``cfg.check_inliers``.  Unlike
     :func:`seen_whole` it asks for no length: a clamp standing on its end shows the hand only its end."""
     return bool(pose.residual <= cfg.near_residual and pose.info["inliers"] >= cfg.check_inliers)
+
+
+def spans_a_clamp(pose: ObjectPose, cfg: LookConfig) -> bool:
+    """True when an estimate's points span a clamp seen whole: ``cfg.clamp_length_mm`` along the clamp's x,
+    at most ``cfg.clamp_section_mm`` across.  A clamp propped against something lies in none of its resting
+    poses and fits as badly as a distractor does (2.0-3.8 mm), but shows its size (41.5-43 x 22-26 mm)."""
+    x, y, z = pose.info.get("extent_mm", (0.0, 0.0, 0.0))
+    lo, hi = cfg.clamp_length_mm
+    return bool(lo <= x <= hi and max(y, z) <= cfg.clamp_section_mm)
 
 
 def needs_check(pose: ObjectPose, cfg: LookConfig) -> bool:
@@ -327,7 +338,9 @@ class Cleanup:
         if region is None:
             return []
         cfg = self.look_cfg
-        found = self.hand_look(region, lambda p: seen_whole(p, cfg) and self.on_table(p.T_base_object[:3, 3]))
+        found = self.hand_look(
+            region, lambda p: plausible(p, cfg) and seen_whole(p, cfg) and self.on_table(p.T_base_object[:3, 3])
+        )
         if found is None:
             return []
         self.record(*found, [], camera="wrist")
@@ -335,12 +348,13 @@ class Cleanup:
         return [p for p, k in zip(found[3], found[4]) if k]
 
     def checked(self, target: ObjectPose) -> bool:
-        """True when the camera on the hand, held over ``target``, sees a clamp there (:func:`checks_out`,
-        anywhere within :data:`CHECK_RADIUS_M`: an estimate from afar may be that far off), sees nothing
-        there at all (the view missed it: no evidence against the target), or cannot get there to look."""
+        """True when the camera on the hand, held over ``target``, sees a clamp there (:func:`checks_out` or
+        :func:`spans_a_clamp`, anywhere within :data:`CHECK_RADIUS_M`: an estimate from afar may be that far
+        off), sees nothing there at all (the view missed it: no evidence against the target), or cannot get
+        there to look."""
         p = target.T_base_object[:3, 3]
         region = sg.Point(float(p[0]), float(p[1])).buffer(CHECK_RADIUS_M)
-        found = self.hand_look(region, lambda x: checks_out(x, self.look_cfg))
+        found = self.hand_look(region, lambda x: checks_out(x, self.look_cfg) or spans_a_clamp(x, self.look_cfg))
         if found is None:
             return True
         ok = any(found[4]) or not found[3]
@@ -372,8 +386,7 @@ class Cleanup:
     def hand_look(self, region: sg.Polygon, keep: Any) -> HandLook | None:
         """What stands above the table in ``region`` (base frame xy, m), seen by the camera on the hand held
         above it, the hand home again after: (capture, K (3, 3), T_base_camera (4, 4), estimates, kept), an
-        estimate kept when it fits a clamp as tightly as a weak detection must and ``keep(estimate)``;
-        None when the hand cannot get there without a collision."""
+        estimate kept when ``keep(estimate)``; None when the hand cannot get there without a collision."""
         world = self.world
         path = self.view_path(region)
         if path is None:
@@ -393,7 +406,7 @@ class Cleanup:
             if p is not None and better(p, fitted[i]):
                 fitted[i] = p
         poses = [p for p in fitted if p is not None]
-        kept = [plausible(p, self.look_cfg) and bool(keep(p)) for p in poses]
+        kept = [bool(keep(p)) for p in poses]
         self.known = None  # the next look is the workstation camera's again: nothing to compare with
         return capture, capture.K, T_base_camera, poses, kept
 

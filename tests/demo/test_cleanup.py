@@ -7,7 +7,18 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from demo.cleanup import Cleanup, LookConfig, Memory, checks_out, fits, near, needs_check, plausible, seen_whole
+from demo.cleanup import (
+    Cleanup,
+    LookConfig,
+    Memory,
+    checks_out,
+    fits,
+    near,
+    needs_check,
+    plausible,
+    seen_whole,
+    spans_a_clamp,
+)
 from pose.records import ObjectPose
 
 CFG = LookConfig()
@@ -174,3 +185,20 @@ def test_a_clamp_without_a_plan_is_tried_once_more_then_given_up() -> None:
     assert not memory.abandoned(p) and memory.tries(p) == 1
     memory.note_unplanned(p + [0.005, 0.0, 0.0])  # the next look's estimate of the same clamp
     assert memory.abandoned(p)
+
+
+@pytest.mark.parametrize(
+    ("extent", "expected"),
+    [
+        ([42.0, 26.2, 21.4], True),  # a clamp propped against something, fitted at 2.8 mm (seed 2038 episode 73)
+        ([41.5, 23.2, 25.0], True),  # ... at 3.8 mm (seed 2042 episode 39)
+        ([44.0, 30.0, 33.9], False),  # a cone: too thick (seed 2039 episode 58)
+        ([46.5, 30.1, 26.7], False),  # a distractor longer than a clamp
+        ([33.7, 21.5, 22.9], False),  # a box: shorter (seed 2039 episode 66)
+        ([60.5, 15.2, 21.1], False),  # a capsule (seed 2039 episode 38)
+        ([8.0, 19.4, 18.5], False),  # a clamp on its end spans no length: checks_out decides
+    ],
+)
+def test_spans_a_clamp(extent: list[float], expected: bool) -> None:
+    pose = replace(estimate(0.0, 0.003, 0.5), info={"inliers": 0.5, "extent_mm": extent})
+    assert spans_a_clamp(pose, CFG) is expected
