@@ -64,9 +64,8 @@ from demo import accounting, collision, planning
 from demo.accounting import Watch
 from demo.blind_spot import NEAR_VIEWS, VIEW_HEIGHT, blind_spot, objects_in, view_pose
 from demo.motion import Unreachable, joint_path, segment_times, solve_far, straight_line
-from demo.perception import Known, better
+from demo.perception import Known
 from demo.records import Attempt, LookFrame
-from pose.masks import with_dark_mask
 from pose.records import ObjectPose
 from sim import robot
 from sim.workcell import BIN_WALL
@@ -398,14 +397,13 @@ class Cleanup:
         self.go_home()
         seen = self.perception.through(capture.K, T_base_camera)
         dets = objects_in(region, capture.depth, capture.K, T_base_camera, self.T_bin)
-        fitted = seen.refit(dets, capture)
-        bad = [i for i, p in enumerate(fitted) if p is not None and not keep(p)]
+        poses = [p for p in seen.refit(dets, capture) if p is not None]
         # a patch that fits badly is fitted again on its dark pixels alone: a clamp touching a coloured object
         # makes one patch with it (a dark object's patch stays whole: split, a capsule's halves fit a clamp)
-        for i, p in zip(bad, seen.refit([with_dark_mask(capture.rgb, dets[i]) for i in bad], capture)):
-            if p is not None and better(p, fitted[i]):
-                fitted[i] = p
-        poses = [p for p in fitted if p is not None]
+        bad = [i for i, p in enumerate(poses) if not keep(p)]
+        again = seen.on_dark_pixels([(poses[i], dets[poses[i].detection_index]) for i in bad], capture)
+        for i, p in zip(bad, again):
+            poses[i] = p
         kept = [bool(keep(p)) for p in poses]
         self.known = None  # the next look is the workstation camera's again: nothing to compare with
         return capture, capture.K, T_base_camera, poses, kept

@@ -253,22 +253,32 @@ class Perception:
         """Poses of ``dets`` (pose.records.Detection) fitted to the capture's depth, refitted and split
         where they fit badly (:meth:`estimate`), and the detections that gave none; indices into ``dets``."""
         from pose import estimate_detailed
-        from pose.masks import with_dark_mask
 
         if not dets:
             return [], []
         poses, skipped = estimate_detailed(dets, capture.depth, self.calib.K, self.calib.T_base_camera)
         poses = [with_inliers(p, capture.depth, self.calib) for p in poses]
         bad = [i for i, p in enumerate(poses) if fits_badly(p)]
-        masked = [with_dark_mask(capture.rgb, dets[poses[i].detection_index]) for i in bad]
-        for i, refit in zip(bad, self.refit(masked, capture)):
-            if refit is not None and better(refit, poses[i]):
-                poses[i] = replace(refit, detection_index=poses[i].detection_index)
+        again = self.on_dark_pixels([(poses[i], dets[poses[i].detection_index]) for i in bad], capture)
+        for i, p in zip(bad, again):
+            poses[i] = p
         out = []
         for p in poses:
             halves = self.split(p, capture) if fits_badly(p) and max(p.info["extent_mm"][:2]) > SPLIT_EXTENT_MM else []
             out += halves or [p]
         return out, list(skipped)
+
+    def on_dark_pixels(self, pairs: list[tuple[Any, Any]], capture: Capture) -> list[Any]:
+        """Each (pose, its detection) fitted again on the detection's dark pixels alone, within any mask it
+        has (:func:`pose.masks.with_dark_mask`: a neighbour whose depth continues the clamp's drops out),
+        with every resting pose; the :func:`better` of the two fits, in order, with the pose's detection index."""
+        from pose.masks import with_dark_mask
+
+        again = self.refit([with_dark_mask(capture.rgb, d) for _, d in pairs], capture)
+        return [
+            replace(r, detection_index=p.detection_index) if r is not None and better(r, p) else p
+            for (p, _), r in zip(pairs, again)
+        ]
 
     def refit(self, dets: list[Any], capture: Capture, fit: Any = None) -> list[Any]:
         """Poses of ``dets`` with every resting pose tried, or those ``fit`` (pose.config.FitConfig) names
