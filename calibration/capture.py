@@ -103,14 +103,14 @@ def simulate(config: CaptureConfig, scene: CaptureScene | None = None, progress:
         except RuntimeError as exc:
             raise CalibrationError(f"capture-sim: {exc}") from exc
         T_wb_scene = scene.set_qpos(q)
-        rgb, ids = scene.render()
-        if not scene.board_unoccluded(ids, T_wb_scene):
+        picture = scene.render(T_wb_scene)
+        if not scene.board_unoccluded(picture, T_wb_scene):
             sampler.kept.pop()
             occluded += 1
             if occluded > config.max_occluded:
                 raise CalibrationError(f"capture-sim: {occluded} poses were occluded by the arm; relax PoseConfig")
             continue
-        images.append(degrade(rgb, rng, config.noise_std, config.blur_sigma))
+        images.append(degrade(picture.rgb, rng, config.noise_std, config.blur_sigma))
         grippers.append(rb.tcp_pose(q))
         qs.append(q)
         bar.update(1)

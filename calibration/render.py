@@ -8,11 +8,14 @@ in the board plane, a stem for the fingers), a kinematic body that rides on
 the TCP link.
 
 Anti-aliasing: SAPIEN's rasteriser on lavapipe has no MSAA, and aliased
-square edges move detected corners by a few tenths of a pixel.  The camera
-therefore renders at ``supersample`` times the image size and the picture is
-area-averaged down.  A supersampled camera with ``CameraModel(s w, s h, fovy)``
-has ``fx_s = s fx`` and ``cx_s = s cx + (s - 1) / 2`` (the mean of the s
-sub-pixel centres), exactly the downsampled image's K.
+square edges move detected corners by a few tenths of a pixel.  The window of
+the image around the board's inner corners is therefore rendered at
+``supersample`` times the resolution and area-averaged down into the picture,
+whose rest is rendered at the image size: the corners are located as in a
+wholly supersampled picture, at about half its cost (a picture's cost grows
+with its pixels).  The window camera has ``fx_s = s fx`` and
+``cx_s = s (cx - u0 + 1/2) - 1/2`` (:func:`geometry.camera.intrinsics_of_window`):
+the mean of its s sub-pixel centres is the image's pixel centre.
 """
 
 from __future__ import annotations
@@ -27,6 +30,7 @@ from numpy.typing import NDArray
 from calibration.board import Chessboard
 from calibration.poses import PlateConfig, T_gripper_board, finger_qpos, plate_extent
 from common.types import FloatArray
+from geometry.camera import PIXEL_EDGE_OFFSET, intrinsics_of_window, project, rescale_pixels
 from sim import robot as rb
 from sim.vulkan import configure_vulkan
 from sim.workcell import CameraModel, workstation_camera_pose
@@ -37,6 +41,20 @@ PLATE_BLACK = (0.015, 0.015, 0.015, 1.0)
 """Linear RGBA of the black squares."""
 SQUARE_DEPTH = 1e-4
 """The white plate face lies this far behind the black squares' faces (board plane), m."""
+WINDOW_MARGIN_PX = 8
+"""The supersampled window reaches this far beyond the outermost inner corners (output pixels): cornerSubPix
+searches 5 pixels around a corner at 640x480 (``calibration.corners``), and its gradients one pixel further."""
+WINDOW_STEP_PX = 32
+"""Window sides are multiples of this (output pixels): a camera per window size, so a process uses a few."""
+
+
+@dataclass
+class BoardPicture:
+    """One rendered view of the board."""
+
+    rgb: NDArray[np.uint8]  # (H, W, 3) at the output size
+    ids: NDArray[np.int64]  # (s h, s w) entity ids of the supersampled window
+    window: tuple[int, int, int, int]  # (u0, v0, w, h): the window, output pixels from the top-left pixel edge
 
 
 @dataclass(frozen=True)
@@ -115,9 +133,8 @@ class CaptureScene:
         self.ik_model = self.robot.create_pinocchio_model()
         self.plate_actor = build_plate(self.scene, board, plate)
         self.T_tcp_board = T_gripper_board(board, plate)
-        s = int(config.supersample)
-        hi = CameraModel(camera.width * s, camera.height * s, camera.fovy_deg, camera.near, camera.far)
-        self.camera = add_camera(self.scene, "workstation", hi, self.T_world_camera)
+        self.camera = add_camera(self.scene, "workstation", camera, self.T_world_camera)
+        self._windows: dict[tuple[int, int], Any] = {}  # (w, h) output pixels -> supersampled camera
         self.set_qpos(q0)
 
     @property
@@ -139,32 +156,70 @@ class CaptureScene:
         self.robot.set_qpos(np.asarray(qpos, dtype=np.float32))
         return rb.place_on_link(self.plate_actor, self.robot, rb.TCP_LINK, self.T_tcp_board)
 
-    def render(self) -> tuple[NDArray[np.uint8], NDArray[np.int64]]:
-        """RGB image (H, W, 3) uint8 at the output size and entity ids (sH, sW) at the rendered size."""
-        from sim.render_sapien import read_entity_ids, read_rgb
+    def window(self, T_world_board: FloatArray) -> tuple[int, int, int, int]:
+        """The window (u0, v0, w, h) to supersample, output pixels: the inner corners with
+        :data:`WINDOW_MARGIN_PX`, its sides rounded up to :data:`WINDOW_STEP_PX` and kept in the image."""
+        uv = self.corner_pixels(T_world_board)
+        W, H = self.model.width, self.model.height
+        if int(self.config.supersample) == 1:
+            return 0, 0, W, H
+        lo = np.floor(uv.min(axis=0) + PIXEL_EDGE_OFFSET - WINDOW_MARGIN_PX)
+        hi = np.ceil(uv.max(axis=0) + PIXEL_EDGE_OFFSET + WINDOW_MARGIN_PX)
+        out = []
+        for a, b, n in ((lo[0], hi[0], W), (lo[1], hi[1], H)):
+            size = min(n, int(np.ceil((b - a) / WINDOW_STEP_PX)) * WINDOW_STEP_PX)
+            start = int(np.clip(np.floor((a + b - size) / 2.0), 0, n - size))
+            out.append((start, size))
+        (u0, w), (v0, h) = out
+        return u0, v0, w, h
 
+    def _window_camera(self, w: int, h: int) -> Any:
+        from sim.render_sapien import add_camera
+
+        if (w, h) not in self._windows:
+            s, m = int(self.config.supersample), self.model
+            model = CameraModel(w * s, h * s, m.fovy_deg, m.near, m.far)
+            self._windows[w, h] = add_camera(self.scene, f"window_{w}x{h}", model, self.T_world_camera)
+        return self._windows[w, h]
+
+    def render(self, T_world_board: FloatArray, window: tuple[int, int, int, int] | None = None) -> BoardPicture:
+        """The picture of the robot's current pose, the board at ``T_world_board`` (4, 4), supersampled in
+        ``window`` (u0, v0, w, h), output pixels; by default the board's :meth:`window`."""
+        from sim.render_sapien import read_entity_ids, read_rgb, set_camera_view
+
+        s, m = int(self.config.supersample), self.model
+        u0, v0, w, h = self.window(T_world_board) if window is None else window
+        camera = self._window_camera(w, h)
+        set_camera_view(camera, intrinsics_of_window(self.K, (u0, v0), s), self.T_world_camera, m.near, m.far)
         self.scene.update_render()
+        camera.take_picture()
+        ids = read_entity_ids(camera)
+        area = cv2.resize(read_rgb(camera).astype(np.float32), (w, h), interpolation=cv2.INTER_AREA)
+        window_rgb = np.clip(np.rint(area), 0, 255).astype(np.uint8)
+        if (w, h) == (m.width, m.height):
+            return BoardPicture(window_rgb, ids, (u0, v0, w, h))
         self.camera.take_picture()
-        rgb_hi = read_rgb(self.camera).astype(np.float32)
-        ids = read_entity_ids(self.camera)
-        rgb = cv2.resize(rgb_hi, (self.model.width, self.model.height), interpolation=cv2.INTER_AREA)
-        return np.clip(np.rint(rgb), 0, 255).astype(np.uint8), ids
+        rgb = read_rgb(self.camera)
+        rgb[v0 : v0 + h, u0 : u0 + w] = window_rgb
+        return BoardPicture(rgb, ids, (u0, v0, w, h))
 
-    def board_unoccluded(self, ids: NDArray[np.int64], T_world_board: FloatArray) -> bool:
-        """True when every inner corner's rendered pixel (and its 8 neighbours) shows the plate."""
-        from geometry.camera import project, rescale_pixels
+    def corner_pixels(self, T_world_board: FloatArray) -> FloatArray:
+        """Pixel-centre coordinates (n, 2) of the inner corners in the output image."""
         from geometry.transforms import invert_transform, transform_points
 
+        T_camera_board = invert_transform(self.T_world_camera) @ T_world_board
+        return project(transform_points(T_camera_board, self.board.object_points()), self.K)
+
+    def board_unoccluded(self, picture: BoardPicture, T_world_board: FloatArray) -> bool:
+        """True when every inner corner's rendered pixel (and its 8 neighbours) shows the plate."""
         s = int(self.config.supersample)
-        uv = project(
-            transform_points(invert_transform(self.T_world_camera) @ T_world_board, self.board.object_points()), self.K
-        )
-        hi = np.rint(rescale_pixels(uv, s)).astype(int)
-        h, w = ids.shape
+        u0, v0 = picture.window[:2]
+        hi = np.rint(rescale_pixels(self.corner_pixels(T_world_board) - [u0, v0], s)).astype(int)
+        h, w = picture.ids.shape
         for du in (-s, 0, s):
             for dv in (-s, 0, s):
                 u = np.clip(hi[:, 0] + du, 0, w - 1)
                 v = np.clip(hi[:, 1] + dv, 0, h - 1)
-                if np.any(ids[v, u] != self.plate_id):
+                if np.any(picture.ids[v, u] != self.plate_id):
                     return False
         return True

@@ -72,6 +72,20 @@ def rescale_pixels(uv: ArrayLike, scale: float | ArrayLike) -> FloatArray:
     return np.asarray(scale, dtype=np.float64) * (np.asarray(uv, dtype=np.float64) + 0.5) - 0.5
 
 
+def intrinsics_of_window(K: ArrayLike, origin: ArrayLike, scale: float = 1.0) -> FloatArray:
+    """K (3, 3) of a camera that sees only the window of the image whose top-left pixel edge is ``origin``
+    ``(u0, v0)`` (pixels of the image of ``K``), at ``scale`` times its resolution.
+
+    A pixel centre ``u`` of the image lies at ``u' = scale (u - u0 + 1/2) - 1/2`` in the window
+    (:func:`rescale_pixels` of ``u - u0``), so ``fx' = scale fx``, ``cx' = scale (cx - u0 + 1/2) - 1/2``;
+    the window of origin 0 is the whole image resized by ``scale``.
+    """
+    out = check_intrinsics(K).copy()
+    out[:2, 2] = rescale_pixels(out[:2, 2] - np.asarray(origin, dtype=np.float64), scale)
+    out[:2, :2] *= scale
+    return out
+
+
 def intrinsics_from_fov(width: int, height: int, fovy_deg: float) -> FloatArray:
     """Square-pixel K for an image of ``width`` x ``height`` pixels and vertical field of view.
 

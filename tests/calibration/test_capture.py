@@ -14,6 +14,7 @@ from calibration.cli import main
 from calibration.corners import detect_corners
 from calibration.handeye import motion_summary
 from calibration.poses import PoseConfig, collision_free
+from calibration.render import WINDOW_MARGIN_PX, WINDOW_STEP_PX
 from geometry.camera import project
 from geometry.transforms import invert_transform, rotation_error_deg, transform_points
 from sim import robot as rb
@@ -33,6 +34,28 @@ def test_rendered_corners_match_the_projection_to_sub_pixel(sim_capture: SimCapt
         errs.append(np.linalg.norm(found - uv, axis=1))
     e = np.concatenate(errs)
     assert e.mean() < 0.1 and e.max() < 0.5  # render + detector error, pixels
+
+
+def test_the_supersampled_window_locates_corners_as_a_wholly_supersampled_picture(sim_capture: SimCapture) -> None:
+    scene, board = sim_capture.scene, sim_capture.config.board
+    W, H = sim_capture.config.camera.width, sim_capture.config.camera.height
+    gaps = []
+    for q in sim_capture.capture.qpos[:4]:
+        T_world_board = scene.set_qpos(q)
+        u0, v0, w, h = scene.window(T_world_board)
+        uv = scene.corner_pixels(T_world_board)
+        assert w % WINDOW_STEP_PX == 0 and h % WINDOW_STEP_PX == 0 and w * h < W * H / 2
+        assert np.all(uv - [u0, v0] >= WINDOW_MARGIN_PX - 0.5) and np.all([u0 + w, v0 + h] - uv >= WINDOW_MARGIN_PX)
+        windowed, whole = scene.render(T_world_board), scene.render(T_world_board, (0, 0, W, H))
+        assert scene.board_unoccluded(windowed, T_world_board) and scene.board_unoccluded(whole, T_world_board)
+        outside = np.ones((H, W), bool)
+        outside[v0 : v0 + h, u0 : u0 + w] = False
+        assert np.abs(windowed.rgb.astype(int) - whole.rgb)[outside].mean() < 8.0  # the same scene, aliased
+        found, reference = detect_corners(windowed.rgb, board), detect_corners(whole.rgb, board)
+        assert found is not None and reference is not None
+        gaps.append(np.linalg.norm(found - reference, axis=1))
+    # a rasterised edge pixel may flip between the two cameras' projections: hundredths of a pixel
+    assert np.median(np.concatenate(gaps)) < 0.01 and np.max(np.concatenate(gaps)) < 0.2
 
 
 def test_capture_files_agree_with_the_robot_model(sim_capture: SimCapture) -> None:

@@ -13,6 +13,7 @@ from geometry.camera import (
     intrinsics_centre_from_edge,
     intrinsics_edge_from_centre,
     intrinsics_from_fov,
+    intrinsics_of_window,
     look_at,
     opencv_from_opengl,
     opengl_from_opencv,
@@ -113,3 +114,20 @@ def test_rescale_pixels() -> None:
     pts = np.random.default_rng(2).uniform([-0.5, -0.4, 0.3], [0.5, 0.4, 3.0], (20, 3))
     small, big = intrinsics_from_fov(64, 48, 50.0), intrinsics_from_fov(192, 144, 50.0)
     np.testing.assert_allclose(rescale_pixels(project(pts, small), 3.0), project(pts, big), atol=1e-10)
+
+
+def test_intrinsics_of_window() -> None:
+    K = np.array([[500.0, 0.0, 319.5], [0.0, 500.0, 239.5], [0.0, 0.0, 1.0]])
+    # the window from pixel edge (100, 50) at twice the resolution: cx' = 2 (319.5 - 100 + 0.5) - 0.5
+    np.testing.assert_array_equal(
+        intrinsics_of_window(K, (100, 50), 2.0), [[1000.0, 0.0, 439.5], [0.0, 1000.0, 379.5], [0.0, 0.0, 1.0]]
+    )
+    # a point lands in the window where the image's pixel, shifted and rescaled, lies
+    pts = np.random.default_rng(3).uniform([-0.5, -0.4, 0.3], [0.5, 0.4, 3.0], (20, 3))
+    uv = project(pts, K)
+    np.testing.assert_allclose(
+        project(pts, intrinsics_of_window(K, (37, 11), 3.0)), rescale_pixels(uv - [37, 11], 3.0), atol=1e-10
+    )
+    # origin 0 is the whole image supersampled, as a camera of 3x the size has it
+    big = intrinsics_from_fov(192, 144, 50.0)
+    np.testing.assert_allclose(intrinsics_of_window(intrinsics_from_fov(64, 48, 50.0), (0, 0), 3.0), big, atol=1e-12)
