@@ -15,8 +15,8 @@
 
 ``--budget small`` runs instead the small-budget comparison of issue 14: 360 training images
 (``datagen --scenes 40 --views 10 --seed 4242 --splits 0.9,0.1,0``), 12 epochs with the default
-recipe at batch 4 (:data:`SMALL_RECIPE`; ``--set section.field=value`` changes it, ``--set
-train.batch=16`` gives the issue's batch), scored on 60 held-out images of another seed (12 scenes
+recipe (whose batch for this run is 4, :func:`detector.train.auto_batch`; ``--set section.field=value``
+changes it, ``--set train.batch=16`` gives the issue's batch), scored on 60 held-out images of another seed (12 scenes
 x 5 views, seed 97); the data sets are rendered when missing and reused after.
 
 Targets (issue 5): AP50 >= 0.95 and AP >= 0.75 on a held-out split rendered with another seed,
@@ -72,7 +72,7 @@ from detector.inference import DEFAULT_WEIGHTS, Detector, OnnxNet  # noqa: E402
 from detector.loss import DetectionLoss  # noqa: E402
 from detector.model import DecodedNet, YoloNet, count_parameters, fuse_batchnorm  # noqa: E402
 from detector.toyset import draw_scene, write_toyset  # noqa: E402
-from detector.train import Configs, ModelEma, param_groups, run_training  # noqa: E402
+from detector.train import AUTO_BATCHES, Configs, ModelEma, param_groups, run_training, with_batch  # noqa: E402
 
 W, H = 640, 480
 SECTIONS = ("model", "training", "latency", "accuracy")
@@ -80,10 +80,10 @@ SMALL_TRAIN = GenConfig(scenes=40, views=10, seed=4242, splits=(0.9, 0.1, 0.0))
 """The small budget's training data: 360 training and 40 validation images (issue 14)."""
 SMALL_TEST = GenConfig(scenes=12, views=5, seed=97, splits=(0.0, 0.0, 1.0))
 """... and its held-out test split: 60 images of another seed."""
-SMALL_EPOCHS, SMALL_BATCH = 12, 16
-SMALL_RECIPE = ("train.batch=4",)
-"""Settings of the small-budget row: 264 steps of 16 images leave the network step-starved (test AP 0.40);
-the same images and epochs in about the same time as 528 steps of 8 reach 0.67, as 1056 steps of 4 0.75."""
+SMALL_EPOCHS = 12
+"""The small budget's epochs; its batch is the default recipe's choice for 352 usable images x 12 epochs:
+264 steps of 16 images leave the network step-starved (test AP 0.40), the same images and epochs in about the
+same time as 528 steps of 8 reach 0.67, as 1056 steps of 4 (what ``auto_batch`` picks) 0.75."""
 SMALL_BEFORE = {"AP": 0.406, "AP50": 0.627, "train_s": 732.0}
 """Our figures at this budget when issue 14 was filed (default recipe of that day, 2 cores)."""
 SMALL_TARGET = {"AP": 1.25 * SMALL_BEFORE["AP"], "AP50": 0.85}
@@ -194,7 +194,7 @@ def _clone(net: YoloNet, state: dict[str, torch.Tensor]) -> YoloNet:
 
 
 def bench_training(train_data: Path | None, workers: int, iters: int, tmp: Path) -> None:
-    cfg = TrainConfig()
+    cfg = TrainConfig(batch=AUTO_BATCHES[0])  # the full recipe's batch
     if train_data is None:
         count = cfg.batch * (iters + 1)
         train_data = write_toyset(tmp / "train640", {"train": count}, size=(W, H), seed=1)
@@ -260,10 +260,11 @@ def bench_accuracy(weights: Path, data: Path, split_name: str, threads: int) -> 
 
 
 def budget_configs(options: list[str]) -> Configs:
-    """The default recipe at the small budget (12 epochs, batch 16), with ``--set`` overrides."""
+    """The default recipe at the small budget (12 epochs, the batch chosen at the start), with ``--set``
+    overrides."""
     parsed = parse_set_options(options)
     defaults = {name: kind() for name, kind in CONFIG_SECTIONS.items()}
-    defaults["train"] = TrainConfig(epochs=SMALL_EPOCHS, batch=SMALL_BATCH)
+    defaults["train"] = TrainConfig(epochs=SMALL_EPOCHS)
     return Configs(**{name: with_overrides(c, parsed.get(name, {})) for name, c in defaults.items()})
 
 
@@ -274,8 +275,10 @@ def bench_small_budget(options: list[str], threads: int, data: Path, out: Path) 
     generate(SMALL_TRAIN, train_root, workers=2)
     generate(SMALL_TEST, test_root, workers=2)
     cfgs = dataclasses.replace(cfgs, train=dataclasses.replace(cfgs.train, threads=threads))
+    train = read_split(train_root, "train")
+    cfgs = with_batch(cfgs, len(train.images))
     t0 = time.perf_counter()
-    run_training(read_split(train_root, "train"), read_split(train_root, "val"), out, cfgs, overwrite=True)
+    run_training(train, read_split(train_root, "val"), out, cfgs, overwrite=True)
     train_s = time.perf_counter() - t0
     det = Detector.load(out / "best.pt", "cpu", backend="torch")
     metrics, _, _ = evaluate_split(det, read_split(test_root, "test"), batch=8, workers=0, progress=True)
@@ -333,7 +336,7 @@ def bench(a: argparse.Namespace) -> int:
     print(f"machine                 {cpu}, {os.cpu_count()} cores, load average {load:.2f} at start")
     print(f"software                torch {torch.__version__}, onnxruntime {ort.__version__}, numpy {np.__version__}")
     if a.budget == "small":
-        bench_small_budget([*SMALL_RECIPE, *a.set], a.threads, a.budget_data, a.budget_out)
+        bench_small_budget(list(a.set), a.threads, a.budget_data, a.budget_out)
         return 0
     net, cats, what = network(a.weights)
     print(f"network                 {what}")

@@ -1,6 +1,6 @@
 """Command line: ``python -m detector {train, eval, predict, export} ...`` (``--help`` on each).
 
-    python -m detector train --data data/clamps --out runs/NAME [--epochs 60 --imgsz 640x480 --batch 16
+    python -m detector train --data data/clamps --out runs/NAME [--epochs 60 --imgsz 640x480 --batch B
                              --workers 2 --seed 0 --threads N --device cuda --set section.field=value ...]
     python -m detector train --data data/clamps --out runs/NAME --resume      # after a kill or Ctrl-C
     torchrun --nproc_per_node 4 -m detector train ...                           # DDP, same arguments
@@ -71,7 +71,11 @@ def build_parser() -> Parser:
     t.add_argument("--out", required=True, type=Path, help="run folder, e.g. runs/NAME")
     t.add_argument("--epochs", type=positive_int, help="default 60")
     t.add_argument("--imgsz", type=IMGSZ, help="network input WIDTHxHEIGHT or SIZE (square); default 640x480")
-    t.add_argument("--batch", type=positive_int, help="global batch size; default 16")
+    t.add_argument(
+        "--batch",
+        type=positive_int,
+        help="global batch size; default 16, or 8 or 4 where 16 would make fewer than 1000 optimiser steps",
+    )
     t.add_argument(
         "--workers",
         type=nonnegative_int,

@@ -8,7 +8,7 @@ network and check that weights and class list fit together.
 
 Defaults are tuned for the clamp data set (640x480 renders, clamps of about
 15-30 px) and for training on a 2-core CPU in hours: a few thousand images,
-batch 16, about 60 epochs.
+batch 16, about 60 epochs (shorter runs get a smaller batch, see ``TrainConfig.batch``).
 """
 
 from __future__ import annotations
@@ -74,7 +74,7 @@ class TrainConfig:
     """Optimisation and bookkeeping of a training run."""
 
     epochs: int = 60  # a few thousand images x 60 epochs is a few hours on 2 cores
-    batch: int = 16  # global batch; split evenly over torchrun processes
+    batch: int = 0  # global batch, split evenly over torchrun processes; 0: picked by detector.train.auto_batch
     imgsz: tuple[int, int] = (640, 480)  # network input (width, height): the renders' native size, no downscaling
     lr: float = 0.002  # AdamW peak learning rate (short schedules converge faster with AdamW than SGD)
     lr_final: float = 0.05  # cosine decays to lr * lr_final

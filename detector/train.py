@@ -31,7 +31,7 @@ import platform
 import signal
 import sys
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -67,6 +67,8 @@ from detector.model import YoloNet, check_input_size, count_parameters
 log = logging.getLogger("detector")
 FEW_STEPS = 1000
 """Fewer optimiser steps than this in a whole run: the step count, not the images seen, limits what it learns."""
+AUTO_BATCHES = (16, 8, 4)
+"""The global batches ``train.batch = 0`` chooses from, largest first (:func:`auto_batch`)."""
 
 # settings that --resume may change: they do not change the weights a run produces
 RESUME_FREE = {"train": {"workers", "threads", "stop_after_iters", "save_every_iters"}}
@@ -362,6 +364,7 @@ def run_training(
         check_same_run(ckpt["run"], train, val)
     else:
         cfgs = configs or Configs()
+    cfgs = with_batch(cfgs, len(train.images), dd.world)
     tc = cfgs.train
     check_input_size(*tc.imgsz)
     if tc.epochs < 1 or tc.batch < 1:
@@ -377,6 +380,30 @@ def run_training(
         return _train(run, ckpt.get("state"))
     finally:
         torch.set_num_threads(threads_before)
+
+
+def auto_batch(n_images: int, epochs: int, world: int = 1) -> int:
+    """The largest of :data:`AUTO_BATCHES` (divisible by the ``world`` processes) with which ``epochs`` over
+    ``n_images`` make at least :data:`FEW_STEPS` optimiser steps, else the smallest of them.
+
+    A short run is limited by its steps, not by the images it sees: 360 images x 12 epochs reach test
+    AP 0.75 at batch 4 (1080 steps), 0.67 at 8 and 0.40 at 16 (264 steps) in about the same time.
+    """
+    batches = [b for b in AUTO_BATCHES if b % world == 0] or [AUTO_BATCHES[-1] * world]
+    for b in batches:
+        if epochs * (n_images // b) >= FEW_STEPS:
+            return b
+    return batches[-1]
+
+
+def with_batch(cfgs: Configs, n_images: int, world: int = 1) -> Configs:
+    """``cfgs`` with ``train.batch = 0`` replaced by :func:`auto_batch` of the run; other batches as they are."""
+    tc = cfgs.train
+    if tc.batch != 0:
+        return cfgs
+    batch = auto_batch(n_images, tc.epochs, world)
+    log.info("batch %d (chosen for %d images x %d epochs: --batch sets it)", batch, n_images, tc.epochs)
+    return replace(cfgs, train=replace(tc, batch=batch))
 
 
 def check_same_run(saved: dict[str, Any], train: Split, val: Split) -> None:

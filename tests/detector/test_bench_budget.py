@@ -24,16 +24,16 @@ def bench() -> ModuleType:
     return module
 
 
-def test_budget_is_the_default_recipe_at_12_epochs_batch_16(bench: ModuleType) -> None:
+def test_budget_is_the_default_recipe_at_12_epochs(bench: ModuleType) -> None:
     cfgs = bench.budget_configs([])
-    assert (cfgs.train.epochs, cfgs.train.batch, cfgs.train.lr) == (12, 16, 0.002)
+    assert (cfgs.train.epochs, cfgs.train.batch, cfgs.train.lr) == (12, 0, 0.002)  # batch 0: chosen at the start
     assert cfgs.model == bench.ModelConfig()
 
 
 def test_the_small_budget_row_trains_at_batch_4(bench: ModuleType) -> None:
-    cfgs = bench.budget_configs(list(bench.SMALL_RECIPE))
-    assert (cfgs.train.epochs, cfgs.train.batch) == (12, 4)
-    assert bench.budget_configs([*bench.SMALL_RECIPE, "train.batch=16"]).train.batch == 16
+    # the 352 usable images of the budget's training split, 12 epochs: 1056 steps of 4 (264 of 16)
+    assert bench.with_batch(bench.budget_configs([]), 352).train.batch == 4
+    assert bench.with_batch(bench.budget_configs(["train.batch=16"]), 352).train.batch == 16
 
 
 def test_budget_settings_override_the_recipe(bench: ModuleType) -> None:

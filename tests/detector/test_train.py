@@ -11,7 +11,7 @@ from dataset import DatasetError, Split, read_split
 from detector.checkpoint import load_checkpoint
 from detector.config import DetectorError, TrainConfig
 from detector.toyset import write_toyset
-from detector.train import epoch_order, learning_rate, run_training, warmup_iters
+from detector.train import auto_batch, epoch_order, learning_rate, run_training, warmup_iters
 
 from .conftest import tiny_configs
 
@@ -130,3 +130,21 @@ def test_a_step_starved_run_is_told_to_use_a_smaller_batch(tmp_path: Path, caplo
     with caplog.at_level("WARNING", logger="detector"):
         run_training(*splits(data), tmp_path / "b4", tiny_configs(epochs=1, batch=4), progress=False)  # 3 steps
     assert "optimiser steps" not in caplog.text
+
+
+def test_auto_batch_keeps_a_run_above_1000_steps() -> None:
+    assert auto_batch(352, 12) == 4  # the small budget: 264 steps of 16, 528 of 8, 1056 of 4
+    assert auto_batch(1000, 12) == 8  # 744 steps of 16, 1500 of 8
+    assert auto_batch(2000, 30) == 16  # make train-detector: 3750 steps of 16
+    assert auto_batch(100, 1) == 4  # nothing reaches 1000: the smallest
+    assert auto_batch(352, 12, world=8) == 8  # divisible by the torchrun processes: 16 or 8
+    assert auto_batch(352, 12, world=16) == 16
+    assert auto_batch(352, 12, world=3) == 12
+
+
+def test_a_run_without_a_batch_gets_one_and_saves_it(tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
+    data = write_toyset(tmp_path / "toy12", {"train": 12, "val": 4}, size=(128, 96), seed=3)
+    with caplog.at_level("INFO", logger="detector"):
+        run_training(*splits(data), tmp_path / "auto", tiny_configs(epochs=1, batch=0), progress=False)
+    assert "batch 4 (chosen for 12 images x 1 epochs" in caplog.text and "optimiser steps" not in caplog.text
+    assert load_checkpoint(tmp_path / "auto" / "last.pt")["run"]["configs"]["train"]["batch"] == 4
