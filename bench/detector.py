@@ -81,9 +81,9 @@ SMALL_TRAIN = GenConfig(scenes=40, views=10, seed=4242, splits=(0.9, 0.1, 0.0))
 SMALL_TEST = GenConfig(scenes=12, views=5, seed=97, splits=(0.0, 0.0, 1.0))
 """... and its held-out test split: 60 images of another seed."""
 SMALL_EPOCHS = 12
-"""The small budget's epochs; its batch is the default recipe's choice for 352 usable images x 12 epochs:
+"""The small budget's epochs; its batch is the default recipe's choice for 360 images x 12 epochs:
 264 steps of 16 images leave the network step-starved (test AP 0.40), the same images and epochs in about the
-same time as 528 steps of 8 reach 0.67, as 1056 steps of 4 (what ``auto_batch`` picks) 0.75."""
+same time as 540 steps of 8 reach 0.67, as 1080 steps of 4 (what ``auto_batch`` picks) 0.75."""
 SMALL_BEFORE = {"AP": 0.406, "AP50": 0.627, "train_s": 732.0}
 """Our figures at this budget when issue 14 was filed (default recipe of that day, 2 cores)."""
 SMALL_TARGET = {"AP": 1.25 * SMALL_BEFORE["AP"], "AP50": 0.85}

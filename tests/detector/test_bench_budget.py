@@ -31,9 +31,9 @@ def test_budget_is_the_default_recipe_at_12_epochs(bench: ModuleType) -> None:
 
 
 def test_the_small_budget_row_trains_at_batch_4(bench: ModuleType) -> None:
-    # the 352 usable images of the budget's training split, 12 epochs: 1056 steps of 4 (264 of 16)
-    assert bench.with_batch(bench.budget_configs([]), 352).train.batch == 4
-    assert bench.with_batch(bench.budget_configs(["train.batch=16"]), 352).train.batch == 16
+    # the 360 images of the budget's training split, 12 epochs: 1080 steps of 4 (264 of 16)
+    assert bench.with_batch(bench.budget_configs([]), 360).train.batch == 4
+    assert bench.with_batch(bench.budget_configs(["train.batch=16"]), 360).train.batch == 16
 
 
 def test_budget_settings_override_the_recipe(bench: ModuleType) -> None:

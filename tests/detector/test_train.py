@@ -133,13 +133,13 @@ def test_a_step_starved_run_is_told_to_use_a_smaller_batch(tmp_path: Path, caplo
 
 
 def test_auto_batch_keeps_a_run_above_1000_steps() -> None:
-    assert auto_batch(352, 12) == 4  # the small budget: 264 steps of 16, 528 of 8, 1056 of 4
+    assert auto_batch(360, 12) == 4  # the small budget: 264 steps of 16, 540 of 8, 1080 of 4
     assert auto_batch(1000, 12) == 8  # 744 steps of 16, 1500 of 8
     assert auto_batch(2000, 30) == 16  # make train-detector: 3750 steps of 16
     assert auto_batch(100, 1) == 4  # nothing reaches 1000: the smallest
-    assert auto_batch(352, 12, world=8) == 8  # divisible by the torchrun processes: 16 or 8
-    assert auto_batch(352, 12, world=16) == 16
-    assert auto_batch(352, 12, world=3) == 12
+    assert auto_batch(360, 12, world=8) == 8  # divisible by the torchrun processes: 16 or 8
+    assert auto_batch(360, 12, world=16) == 16
+    assert auto_batch(360, 12, world=3) == 12
 
 
 def test_a_run_without_a_batch_gets_one_and_saves_it(tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
