@@ -1,9 +1,11 @@
-"""The workstation camera's blind spot behind the bin, and a look into it with the camera on the hand.
+"""The workstation camera's blind spots, and a look into them with the camera on the hand.
 
 The workstation camera stands low on the robot's left: a bin on that side hides
 a band of table about 10 cm deep beyond its wall (:func:`blind_spot`: the bin's
 top rim cast from the camera's centre onto the table, less the bin's own
-footprint).  No look from that camera finds a clamp lying there.  The hand
+footprint), and every tall object on the table hides the table behind it
+(:func:`shadows`: where the camera's depth reading falls short of the table).
+No look from that camera finds a clamp lying there.  The hand
 carries a depth camera (:data:`sim.workcell.WRIST_CAMERA`); the robot holds
 it above the band (:func:`view_pose`) and takes the depth points that stand
 above the table or rail there, outside the bin, as objects
@@ -16,19 +18,23 @@ trained on the workstation camera's view.
 
 from __future__ import annotations
 
+from typing import TypeAlias
+
 import cv2
 import numpy as np
 import shapely
 import shapely.geometry as sg
 
-from common.types import FloatArray
+from common.types import BoolArray, FloatArray
 from demo.collision import KNOWN_GROW, MIN_OBSTACLE_HEIGHT, bin_boxes, box_distance
-from geometry.camera import depth_to_points
-from geometry.transforms import transform_points
+from geometry.camera import depth_to_points, project
+from geometry.transforms import invert_transform, transform_points
 from pose.records import Detection
 from pose.support import known_support_height
 from sim import workcell as wc
 
+Region: TypeAlias = sg.Polygon | sg.MultiPolygon
+"""Table (base frame x, y, m) for the hand to look at."""
 MIN_AREA_M2 = 0.002
 """A blind spot whose core (:data:`CLAMP_HALF_WIDTH` in from its edge) is smaller than this (m^2, 20 cm^2)
 is not looked into: no clamp hides there (the thin strips the rim hides beside a side wall have no core)."""
@@ -47,6 +53,20 @@ MAX_OBJECT_HEIGHT = 0.06
 """Depth points higher than this above their support are the hand's own fingers, not objects (m)."""
 MIN_PIXELS = 25
 """Fewer connected pixels than this are noise, not an object (the pose estimator's own floor)."""
+SHADOW_STEP_M = 0.005
+"""Side of the table cells the objects' shadows are found in (m)."""
+SHADOW_ZONE_MARGIN_M = 0.05
+"""Shadows are looked for over the zone where clamps are laid out (:data:`sim.workcell.OBJECT_ZONE_X`, ``_Y``)
+grown by this much (m); the robot's own base and links stand outside it."""
+OCCLUDED_M = 0.02
+"""A table cell is hidden when the depth reading on its ray falls this much short of it (m): something stands in
+front of a clamp's middle there (depth noise stays under a few millimetres)."""
+SHADOW_MIN_CORE_M2 = 0.0005
+"""A shadow whose core (:data:`CLAMP_HALF_WIDTH` in from its edge) is smaller than this (m^2, 5 cm^2) hides no
+clamp (a 7 cm box casts about 50 cm^2 of core; the looks come when no clamp is left in view, so what casts a
+shadow then is a distractor)."""
+SHADOW_GROW_M = 0.015
+"""A shadow is looked into this much beyond its edge (m): a clamp hidden but for a sliver (15 %) pokes out."""
 
 
 def bin_corners(T_base_bin: FloatArray, z: float) -> FloatArray:
@@ -73,7 +93,83 @@ def blind_spot(T_base_bin: FloatArray, T_base_camera: FloatArray) -> sg.Polygon 
     return hidden if isinstance(hidden, sg.Polygon) else max(hidden.geoms, key=lambda g: g.area)
 
 
-def view_pose(region: sg.Polygon, distance: float = VIEW_HEIGHT, tilt_deg: float = 0.0) -> FloatArray:
+def shadow_cells() -> FloatArray:
+    """Centres (n, 3) of the table cells searched for shadows, at a clamp's middle above the table or rail (m)."""
+    h = SHADOW_STEP_M / 2
+    m = SHADOW_ZONE_MARGIN_M
+    xs = np.arange(wc.OBJECT_ZONE_X[0] - m + h, wc.OBJECT_ZONE_X[1] + m, SHADOW_STEP_M)
+    ys = np.arange(wc.OBJECT_ZONE_Y[0] - m + h, wc.OBJECT_ZONE_Y[1] + m, SHADOW_STEP_M)
+    x, y = (a.ravel() for a in np.meshgrid(xs, ys, indexing="ij"))
+    xy = np.stack([x, y], axis=1)
+    return np.column_stack([xy, known_support_height(xy) + RIM_Z])
+
+
+def hidden_cells(
+    cells: FloatArray, depth: FloatArray, K: FloatArray, T_base_camera: FloatArray, T_base_bin: FloatArray
+) -> BoolArray:
+    """Which cells (n, 3) the camera cannot see: the depth reading (H, W) m at the pixel of each falls at least
+    :data:`OCCLUDED_M` short of it, and what stands in front is not the bin (that is :func:`blind_spot`'s)."""
+    local = transform_points(invert_transform(T_base_camera), cells)
+    uv = np.rint(project(local, K)).astype(np.int64)
+    h, w = depth.shape
+    inside = (local[:, 2] > 0) & (uv[:, 0] >= 0) & (uv[:, 0] < w) & (uv[:, 1] >= 0) & (uv[:, 1] < h)
+    d = np.zeros(len(cells))
+    d[inside] = depth[uv[inside, 1], uv[inside, 0]]
+    hidden = (d > 0) & (d < local[:, 2] - OCCLUDED_M)
+    idx = np.flatnonzero(hidden)
+    front = transform_points(T_base_camera, local[idx] * (d[idx] / local[idx, 2])[:, None])  # what the ray meets
+    for box in bin_boxes(T_base_bin):
+        hidden[idx[box_distance(front, box) <= KNOWN_GROW]] = False
+    foot = sg.MultiPoint([tuple(p) for p in bin_corners(T_base_bin, 0.0)[:, :2]]).convex_hull
+    hidden &= ~shapely.contains_xy(foot.buffer(KNOWN_GROW), cells[:, 0], cells[:, 1])
+    return hidden
+
+
+def shadows(depth: FloatArray, K: FloatArray, T_base_camera: FloatArray, T_base_bin: FloatArray) -> list[sg.Polygon]:
+    """The table the objects on it hide from the workstation camera, seen through its depth (H, W) m, ``K``
+    (3, 3) and ``T_base_camera`` (4, 4): the connected regions of :func:`hidden_cells` whose core can hold a
+    clamp (:data:`SHADOW_MIN_CORE_M2`), within reach, grown by :data:`SHADOW_GROW_M`; largest first."""
+    cells = shadow_cells()
+    hidden = hidden_cells(cells, depth, K, T_base_camera, T_base_bin)
+    m = SHADOW_ZONE_MARGIN_M
+    nx = len(np.arange(wc.OBJECT_ZONE_X[0] - m + SHADOW_STEP_M / 2, wc.OBJECT_ZONE_X[1] + m, SHADOW_STEP_M))
+    grid = hidden.reshape(nx, -1).astype(np.uint8)
+    r = int(round(CLAMP_HALF_WIDTH / SHADOW_STEP_M))
+    core = cv2.erode(grid, np.ones((2 * r + 1, 2 * r + 1), np.uint8), borderValue=0)
+    n, labels = cv2.connectedComponents(grid, connectivity=8)
+    flat = labels.ravel()
+    out = []
+    for k in range(1, n):
+        if core[labels == k].sum() * SHADOW_STEP_M**2 < SHADOW_MIN_CORE_M2:
+            continue
+        xy = cells[flat == k, :2]
+        region = sg.MultiPoint([tuple(p) for p in xy]).convex_hull.buffer(SHADOW_STEP_M / 2 + SHADOW_GROW_M)
+        region = region.intersection(sg.Point(0.0, 0.0).buffer(REACH_M))
+        if isinstance(region, sg.Polygon) and not region.is_empty:
+            out.append(region)
+    return sorted(out, key=lambda g: -g.area)
+
+
+VIEW_SPAN_M = 0.2
+"""Hidden places whose bounds together span at most this much in x and in y (m) are looked into with one view:
+the wrist camera sees about 35 by 49 cm of table from 25 cm."""
+
+
+def views_of(regions: list[Region]) -> list[Region]:
+    """The regions gathered into views, in order: each joins the first view it fits in (:data:`VIEW_SPAN_M`)."""
+    views: list[Region] = []
+    for r in regions:
+        for i, v in enumerate(views):
+            x0, y0, x1, y1 = v.union(r).bounds
+            if x1 - x0 <= VIEW_SPAN_M and y1 - y0 <= VIEW_SPAN_M:
+                views[i] = v.union(r)
+                break
+        else:
+            views.append(r)
+    return views
+
+
+def view_pose(region: Region, distance: float = VIEW_HEIGHT, tilt_deg: float = 0.0) -> FloatArray:
     """T_base_tcp (4, 4) of the hand with the wrist camera looking at the table at the region's centroid from
     ``distance`` (m) along its optical axis, the axis tilted ``tilt_deg`` from straight down towards the
     robot base (the camera then stands nearer the base), the camera's x axis (and the TCP's) pointing away
@@ -92,7 +188,7 @@ def view_pose(region: sg.Polygon, distance: float = VIEW_HEIGHT, tilt_deg: float
 
 
 def objects_in(
-    region: sg.Polygon, depth: FloatArray, K: FloatArray, T_base_camera: FloatArray, T_base_bin: FloatArray
+    region: Region, depth: FloatArray, K: FloatArray, T_base_camera: FloatArray, T_base_bin: FloatArray
 ) -> list[Detection]:
     """Detections (one per connected patch of at least :data:`MIN_PIXELS`, score 0) of the depth pixels
     (H, W) m whose points lie in ``region``, between :data:`~demo.collision.MIN_OBSTACLE_HEIGHT` and

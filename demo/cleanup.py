@@ -32,10 +32,11 @@ One attempt (:meth:`Cleanup.attempt`):
 Before the table is called clear, one more look detects in zoomed windows of
 the picture as well (:meth:`detector.Detector.detect_zoomed`): it finds small,
 far clamps the whole picture misses.
-Then, where a bin stands between the workstation camera and the table, the
-hand holds its own depth camera over the band the bin hides
-(:meth:`Cleanup.look_behind_bin`, :mod:`demo.blind_spot`); what fits a clamp
-there is picked, and the hand looks again until it finds nothing.  Its pose
+Then the hand holds its own depth camera over what the workstation camera
+cannot see: the band a bin between it and the table hides, and the table
+behind the tall objects on it (:meth:`Cleanup.look_where_hidden`,
+:mod:`demo.blind_spot`); what fits a clamp there is picked, and the hand looks
+again until it finds nothing.  Its pose
 comes from the arm's kinematics and the camera's mount on the hand (not
 calibrated: :data:`sim.workcell.WRIST_CAMERA_OFFSET`).
 
@@ -62,7 +63,7 @@ import shapely.geometry as sg
 
 from demo import accounting, collision, planning
 from demo.accounting import Watch
-from demo.blind_spot import NEAR_VIEWS, VIEW_HEIGHT, blind_spot, objects_in, view_pose
+from demo.blind_spot import NEAR_VIEWS, VIEW_HEIGHT, Region, blind_spot, objects_in, shadows, view_pose, views_of
 from demo.motion import Unreachable, joint_path, segment_times, solve_far, straight_line
 from demo.perception import Known
 from demo.records import Attempt, LookFrame
@@ -108,6 +109,8 @@ class LookConfig:
     near_length_mm: float = 32.0  # ... and seen whole, they span 34-43 mm along the clamp's x (a sphere 28)
     check_residual: float = 0.0016  # a target fitted this loosely (false detections: 1.74-2.3 mm) is checked ...
     check_inliers: float = 0.86  # ... by the hand: clamps 0.89-1.0 of their points on the surface, others <= 0.84
+    check_fit_score: float = 0.0105  # a target with this fit score is checked too (seed 2044's two attempts at
+    # non-clamps, strong detections fitted to 1.2 and 1.6 mm: 0.0108 and 0.0112; 1.3 % of the attempts at clamps)
     clamp_length_mm: tuple[float, float] = (40.0, 45.0)  # a patch this long along the clamp's x (seen whole) ...
     clamp_section_mm: float = 27.0  # ... and at most this across is a clamp the resting poses do not explain
 
@@ -178,8 +181,10 @@ def spans_a_clamp(pose: ObjectPose, cfg: LookConfig) -> bool:
 
 def needs_check(pose: ObjectPose, cfg: LookConfig) -> bool:
     """True when a workstation camera's estimate is doubtful enough for the hand to check it first: a weak
-    detection, or one whose points fit the clamp no better than ``cfg.check_residual``."""
-    return bool(pose.score < cfg.min_score or pose.residual >= cfg.check_residual)
+    detection, or one whose points fit the clamp no better than ``cfg.check_residual``, or whose fit scores
+    ``cfg.check_fit_score`` or worse (the camera sees through much of the fitted clamp)."""
+    loose = pose.residual >= cfg.check_residual or float(pose.info.get("fit_score", 0.0)) >= cfg.check_fit_score
+    return bool(pose.score < cfg.min_score or loose)
 
 
 def near(p: np.ndarray, places: list[np.ndarray]) -> bool:
@@ -253,7 +258,8 @@ class Cleanup:
         self.fitted_places: list[np.ndarray] = []  # where the last look saw a detection that fits well, m
         self.doubted = False  # the last look refused a strong detection where an earlier one kept a clamp
         self.known: Known | None = None  # what the last look kept, reused where its pixels did not change
-        self.blind_clear = False  # the look into the blind spot behind the bin found nothing (or there is none)
+        self.blind_clear = False  # the hand's looks where the camera cannot see found nothing (or there is none)
+        self.looked_empty: list[Region] = []  # where the hand looked (or could not) and found nothing
         self.seen_frame = -1  # the frame of the look the targets come from (its depth points are the obstacles)
 
     # ------------------------------------------------------------- looking
@@ -328,23 +334,34 @@ class Cleanup:
         """A refit estimate at a place where a clamp was kept, when it fits plausibly there; else None."""
         return refit if refit is not None and plausible(refit, self.look_cfg, kept_here=True) else None
 
-    def look_behind_bin(self) -> list[ObjectPose]:
-        """Clamp estimates from the camera on the hand, held over the workstation camera's blind spot behind
-        the bin (:mod:`demo.blind_spot`), the hand home again after; [] when there is no blind spot within
-        reach or nothing there fits a clamp as tightly as a weak detection must, and as a clamp seen whole
-        from close by does (:func:`seen_whole`)."""
-        region = blind_spot(self.T_bin, self.perception.calib.T_base_camera)
-        if region is None:
-            return []
+    def hidden_regions(self) -> list[Region]:
+        """Where the workstation camera cannot see (:mod:`demo.blind_spot`): the band behind the bin and the
+        shadows of what stands on the table in the last look, gathered into views (:func:`views_of`), less
+        what the hand looked at before and found empty."""
+        regions = [r for r in [blind_spot(self.T_bin, self.perception.calib.T_base_camera)] if r is not None]
+        if self.frames:
+            f = self.frames[self.seen_frame]
+            regions += shadows(f.depth, f.K, f.T_base_camera, self.T_bin)
+        fresh = [r for r in regions if not any(e.contains(r.representative_point()) for e in self.looked_empty)]
+        return views_of(fresh)
+
+    def look_where_hidden(self) -> list[ObjectPose]:
+        """Clamp estimates from the camera on the hand, held over each of the :meth:`hidden_regions` in turn
+        until one shows something that fits a clamp as tightly as a weak detection must, and as a clamp seen
+        whole from close by does (:func:`seen_whole`); the hand home again after; [] when none does."""
         cfg = self.look_cfg
-        found = self.hand_look(
-            region, lambda p: plausible(p, cfg) and seen_whole(p, cfg) and self.on_table(p.T_base_object[:3, 3])
-        )
-        if found is None:
-            return []
-        self.record(*found, [], camera="wrist")
-        self.seen_frame = len(self.frames) - 1  # the targets come from this look: its points are the obstacles
-        return [p for p, k in zip(found[3], found[4]) if k]
+        for region in self.hidden_regions():
+            found = self.hand_look(
+                region, lambda p: plausible(p, cfg) and seen_whole(p, cfg) and self.on_table(p.T_base_object[:3, 3])
+            )
+            if found is not None:
+                self.record(*found, [], camera="wrist")
+                kept = [p for p, k in zip(found[3], found[4]) if k]
+                if kept:
+                    self.seen_frame = len(self.frames) - 1  # the targets come from this look: its points, obstacles
+                    return kept
+            self.looked_empty.append(region)
+        return []
 
     def checked(self, target: ObjectPose) -> bool:
         """True when the camera on the hand, held over ``target``, sees a clamp there (:func:`checks_out` or
@@ -370,7 +387,7 @@ class Cleanup:
         at its place before."""
         return needs_check(target, self.look_cfg) and not near(target.T_base_object[:3, 3], self.confirmed_places)
 
-    def view_path(self, region: sg.Polygon) -> np.ndarray | None:
+    def view_path(self, region: Region) -> np.ndarray | None:
         """Joint path (60, 9) from here to the first view of ``region`` the arm reaches without a collision,
         from :data:`~demo.blind_spot.VIEW_HEIGHT` straight above, then :data:`~demo.blind_spot.NEAR_VIEWS`;
         None when it reaches none."""
@@ -382,7 +399,7 @@ class Cleanup:
                 return path
         return None
 
-    def hand_look(self, region: sg.Polygon, keep: Any) -> HandLook | None:
+    def hand_look(self, region: Region, keep: Any) -> HandLook | None:
         """What stands above the table in ``region`` (base frame xy, m), seen by the camera on the hand held
         above it, the hand home again after: (capture, K (3, 3), T_base_camera (4, 4), estimates, kept), an
         estimate kept when ``keep(estimate)``; None when the hand cannot get there without a collision."""
@@ -538,7 +555,7 @@ class Cleanup:
                 poses = self.look(zoomed=True)  # before the table is called clear: the small, far clamps
             from_hand = not poses and not self.blind_clear
             if from_hand:
-                poses = self.look_behind_bin()  # ... and what the bin hides from the camera
+                poses = self.look_where_hidden()  # ... and what the bin and tall objects hide from the camera
                 self.blind_clear = not poses
             if not poses:
                 break

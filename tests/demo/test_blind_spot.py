@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import shapely.geometry as sg
 
-from demo.blind_spot import VIEW_HEIGHT, blind_spot, objects_in, view_pose
+from demo.blind_spot import VIEW_HEIGHT, blind_spot, objects_in, shadows, view_pose, views_of
 from geometry.camera import intrinsics_from_fov
 from sim import workcell as wc
 
@@ -83,6 +83,50 @@ def test_objects_in_the_blind_spot_are_the_raised_patches_inside_it() -> None:
     assert found[0].bbox_xyxy.tolist() == [c - 8, r - 6, c + 8, r + 6] and found[0].score == 0.0
 
 
+def depth_of_boxes(boxes: list[tuple[np.ndarray, np.ndarray]], K: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """The workstation camera's depth (H, W) m of the table top with axis-aligned boxes (lo, hi) (3,) on it."""
+    T = wc.workstation_camera_pose()
+    w, h = size
+    u, v = np.meshgrid(np.arange(w), np.arange(h))
+    rays = np.stack([u, v, np.ones_like(u)], axis=-1).reshape(-1, 3).astype(float) @ np.linalg.inv(K).T
+    d = rays @ T[:3, :3].T  # base-frame direction of a unit step of depth
+    eye = T[:3, 3]
+    depth = (wc.TABLE_TOP_Z - eye[2]) / d[:, 2]
+    for lo, hi in boxes:  # slabs: the depth where the ray enters the box, where it does
+        with np.errstate(divide="ignore", invalid="ignore"):
+            a, b = (lo - eye) / d, (hi - eye) / d
+        near, far = np.minimum(a, b).max(axis=1), np.maximum(a, b).min(axis=1)
+        hit = (near <= far) & (near > 0)
+        depth[hit] = np.minimum(depth[hit], near[hit])
+    return depth.reshape(h, w)
+
+
+def test_a_tall_object_hides_the_table_behind_it_and_a_clamp_sized_one_does_not() -> None:
+    K = intrinsics_from_fov(320, 240, 45.0)
+    top = wc.TABLE_TOP_Z
+    box = (np.array([0.52, -0.23, top]), np.array([0.58, -0.17, top + 0.06]))  # 6 cm, on the table
+    small = (np.array([0.40, 0.20, top]), np.array([0.42, 0.24, top + 0.02]))  # a clamp's size
+    regions = shadows(depth_of_boxes([box, small], K, (320, 240)), K, wc.workstation_camera_pose(), bin_at(0.5, -0.62))
+    assert len(regions) == 1
+    # the box's far top edge, cast from the camera (height E above the table) onto 1 cm above the table, falls
+    # (6 - 1) cm / (E - 6 cm) of its horizontal distance from the camera beyond it: about 10 cm
+    eye = wc.workstation_camera_pose()[:3, 3]
+    far_face = np.array([0.55, -0.23])
+    reach = (0.06 - 0.01) / (eye[2] - top - 0.06) * np.hypot(*(far_face - eye[:2]))
+    away = (far_face - eye[:2]) / np.hypot(*(far_face - eye[:2]))
+    assert regions[0].contains(sg.Point(*(far_face + 0.5 * reach * away)))
+    assert not regions[0].contains(sg.Point(*(far_face + (reach + 0.03) * away)))
+    assert not regions[0].contains(sg.Point(0.55, -0.14))  # in front of the box, seen
+    # the bin on the left hides its band, but that is blind_spot's: no shadow of it
+    assert len(shadows(depth_of_boxes([box], K, (320, 240)), K, wc.workstation_camera_pose(), bin_at(0.5, 0.62))) == 1
+
+
+def test_places_close_together_are_looked_at_in_one_view() -> None:
+    a, b, c = sg.Point(0.5, 0.0).buffer(0.03), sg.Point(0.6, 0.05).buffer(0.03), sg.Point(0.5, 0.3).buffer(0.03)
+    views = views_of([a, b, c])
+    assert len(views) == 2 and views[0].equals(a.union(b)) and views[1].equals(c)
+
+
 @pytest.mark.slow
 def test_the_hand_finds_a_clamp_the_bin_hides_from_the_camera(tmp_path: Path) -> None:
     from demo import bench
@@ -96,8 +140,31 @@ def test_the_hand_finds_a_clamp_the_bin_hides_from_the_camera(tmp_path: Path) ->
     assert world.visibility()["clamp_loose_0"] == 0.0
     perception = Perception(Calibration(world.model.K(), wc.workstation_camera_pose(), tmp_path))
     cleanup = Cleanup(world, perception, {}, "via", LookConfig())
-    found = cleanup.look_behind_bin()
+    found = cleanup.look_where_hidden()
     truth = world.pose_of("clamp_loose_0")[:3, 3]
     assert len(found) == 1 and np.linalg.norm(found[0].position - truth) < 0.002
     assert cleanup.looks[-1]["camera"] == "wrist" and len(cleanup.frames) == 1
     np.testing.assert_allclose(world.qpos()[:7], robot.HOME_QPOS[:7], atol=0.02)  # home again, out of the view
+
+
+@pytest.mark.slow
+def test_the_hand_finds_a_clamp_a_box_hides_from_the_camera(tmp_path: Path) -> None:
+    from demo import bench
+    from demo.cleanup import Cleanup, LookConfig, plausible, seen_whole
+    from demo.perception import Calibration, Perception
+    from demo.pipeline import episode_world
+
+    # seed 2043, episode 45: clamp_loose_0 lies behind a 7 cm box as the workstation camera sees it, 0 % visible
+    world = episode_world(bench.episode_config(bench.BenchConfig(seed=2043), 45))
+    assert world.visibility()["clamp_loose_0"] == 0.0
+    perception = Perception(Calibration(world.model.K(), wc.workstation_camera_pose(), tmp_path))
+    cleanup = Cleanup(world, perception, {}, "via", LookConfig())
+    cleanup.look()
+    truth = world.pose_of("clamp_loose_0")[:3, 3]
+    regions = [r for r in cleanup.hidden_regions() if r.contains(sg.Point(*truth[:2]))]
+    assert len(regions) == 1
+    cfg = cleanup.look_cfg
+    found = cleanup.hand_look(regions[0], lambda p: plausible(p, cfg) and seen_whole(p, cfg))
+    assert found is not None
+    kept = [p for p, k in zip(found[3], found[4]) if k]
+    assert any(np.linalg.norm(p.position - truth) < 0.002 for p in kept)

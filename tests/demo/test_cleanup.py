@@ -179,6 +179,14 @@ def test_needs_check(score: float, residual: float, expected: bool) -> None:
     assert needs_check(estimate(score, residual, 0.9), CFG) is expected
 
 
+@pytest.mark.parametrize(
+    ("fit_score", "expected"),
+    [(0.0108, True), (0.0112, True), (0.0104, False)],  # seed 2044 episodes 0, 93: not clamps; a clamp's
+)
+def test_a_strong_detection_the_camera_sees_through_is_checked(fit_score: float, expected: bool) -> None:
+    assert needs_check(estimate(0.9, 0.0012, 0.9, fit_score=fit_score), CFG) is expected
+
+
 def test_a_clamp_without_a_plan_is_tried_once_more_then_given_up() -> None:
     memory, p = Memory(), np.array([0.5, 0.1, 0.01])
     memory.note_unplanned(p)
