@@ -159,10 +159,10 @@ class CaptureScene:
     def window(self, T_world_board: FloatArray) -> tuple[int, int, int, int]:
         """The window (u0, v0, w, h) to supersample, output pixels: the inner corners with
         :data:`WINDOW_MARGIN_PX`, its sides rounded up to :data:`WINDOW_STEP_PX` and kept in the image."""
-        uv = self.corner_pixels(T_world_board)
         W, H = self.model.width, self.model.height
         if int(self.config.supersample) == 1:
             return 0, 0, W, H
+        uv = self.corner_pixels(T_world_board)
         lo = np.floor(uv.min(axis=0) + PIXEL_EDGE_OFFSET - WINDOW_MARGIN_PX)
         hi = np.ceil(uv.max(axis=0) + PIXEL_EDGE_OFFSET + WINDOW_MARGIN_PX)
         out = []

@@ -94,14 +94,14 @@ def blind_spot(T_base_bin: FloatArray, T_base_camera: FloatArray) -> sg.Polygon 
 
 
 def shadow_cells() -> FloatArray:
-    """Centres (n, 3) of the table cells searched for shadows, at a clamp's middle above the table or rail (m)."""
+    """Centres (nx, ny, 3) of the table cells searched for shadows, at a clamp's middle above the table or rail
+    (m), x along the first axis."""
     h = SHADOW_STEP_M / 2
     m = SHADOW_ZONE_MARGIN_M
     xs = np.arange(wc.OBJECT_ZONE_X[0] - m + h, wc.OBJECT_ZONE_X[1] + m, SHADOW_STEP_M)
     ys = np.arange(wc.OBJECT_ZONE_Y[0] - m + h, wc.OBJECT_ZONE_Y[1] + m, SHADOW_STEP_M)
-    x, y = (a.ravel() for a in np.meshgrid(xs, ys, indexing="ij"))
-    xy = np.stack([x, y], axis=1)
-    return np.column_stack([xy, known_support_height(xy) + RIM_Z])
+    xy = np.stack(np.meshgrid(xs, ys, indexing="ij"), axis=-1)
+    return np.concatenate([xy, known_support_height(xy.reshape(-1, 2)).reshape(xy.shape[:2])[..., None] + RIM_Z], -1)
 
 
 def hidden_cells(
@@ -129,18 +129,17 @@ def shadows(depth: FloatArray, K: FloatArray, T_base_camera: FloatArray, T_base_
     """The table the objects on it hide from the workstation camera, seen through its depth (H, W) m, ``K``
     (3, 3) and ``T_base_camera`` (4, 4): the connected regions of :func:`hidden_cells` whose core can hold a
     clamp (:data:`SHADOW_MIN_CORE_M2`), within reach, grown by :data:`SHADOW_GROW_M`; largest first."""
-    cells = shadow_cells()
-    hidden = hidden_cells(cells, depth, K, T_base_camera, T_base_bin)
-    m = SHADOW_ZONE_MARGIN_M
-    nx = len(np.arange(wc.OBJECT_ZONE_X[0] - m + SHADOW_STEP_M / 2, wc.OBJECT_ZONE_X[1] + m, SHADOW_STEP_M))
-    grid = hidden.reshape(nx, -1).astype(np.uint8)
+    grid_cells = shadow_cells()
+    cells = grid_cells.reshape(-1, 3)
+    grid = hidden_cells(cells, depth, K, T_base_camera, T_base_bin).reshape(grid_cells.shape[:2]).astype(np.uint8)
     r = int(round(CLAMP_HALF_WIDTH / SHADOW_STEP_M))
     core = cv2.erode(grid, np.ones((2 * r + 1, 2 * r + 1), np.uint8), borderValue=0)
     n, labels = cv2.connectedComponents(grid, connectivity=8)
     flat = labels.ravel()
+    core_area = np.bincount(flat, weights=core.ravel(), minlength=n) * SHADOW_STEP_M**2  # per component, m^2
     out = []
     for k in range(1, n):
-        if core[labels == k].sum() * SHADOW_STEP_M**2 < SHADOW_MIN_CORE_M2:
+        if core_area[k] < SHADOW_MIN_CORE_M2:
             continue
         xy = cells[flat == k, :2]
         region = sg.MultiPoint([tuple(p) for p in xy]).convex_hull.buffer(SHADOW_STEP_M / 2 + SHADOW_GROW_M)

@@ -350,10 +350,12 @@ class Cleanup:
         until one shows something that fits a clamp as tightly as a weak detection must, and as a clamp seen
         whole from close by does (:func:`seen_whole`); the hand home again after; [] when none does."""
         cfg = self.look_cfg
+
+        def keep(p: ObjectPose) -> bool:
+            return plausible(p, cfg) and seen_whole(p, cfg) and self.on_table(p.T_base_object[:3, 3])
+
         for region in self.hidden_regions():
-            found = self.hand_look(
-                region, lambda p: plausible(p, cfg) and seen_whole(p, cfg) and self.on_table(p.T_base_object[:3, 3])
-            )
+            found = self.hand_look(region, keep)
             if found is not None:
                 self.record(*found, [], camera="wrist")
                 kept = [p for p, k in zip(found[3], found[4]) if k]
